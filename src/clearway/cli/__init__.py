@@ -1,0 +1,1 @@
+"""The ``clearway`` command line. One module per subcommand; ``main`` wires them."""

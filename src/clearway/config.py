@@ -1,0 +1,334 @@
+"""One validated configuration for the whole pipeline.
+
+A config is built from, in increasing priority: the defaults below, a preset
+(``desktop``, ``pi``, ``mcu``, ``glasses``, ``vehicle``; TOML files shipped in
+``clearway/presets``), a user TOML or YAML file, and ``section.key=value``
+overrides (the CLI's ``--set``). Unknown keys and wrong types raise
+:class:`~clearway.errors.ConfigError` naming the key, e.g. ``grid.rows``.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+PRESETS = ("desktop", "pi", "mcu", "glasses", "vehicle")
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class SourceConfig(_Section):
+    """How frames are read (see ``clearway.io.sources``)."""
+
+    target_width: int | None = Field(640, ge=16, description="resize to this width (bicubic, keeps aspect)")
+    skip: int = Field(1, ge=1, description="process every n-th frame")
+    grayscale: bool = False
+    stereo_layout: Literal["none", "pair", "side_by_side"] = "none"
+    reopen: bool = Field(True, description="reopen a live source that fails, with backoff")
+    reopen_max_backoff_s: float = Field(5.0, gt=0)
+
+
+class DetectorConfig(_Section):
+    """Object detector (see ``clearway.detect``)."""
+
+    enabled: bool = False
+    model: str | None = Field(None, description="registry name or path to .onnx/.tflite/.pt")
+    family: Literal["auto", "yolo", "ssd", "fomo", "fastestdet", "yolox", "ultralytics"] = "auto"
+    labels: str | None = Field(None, description="label file; default from the registry or model metadata")
+    conf: float = Field(0.25, ge=0, le=1)
+    iou: float = Field(0.45, ge=0, le=1)
+    max_det: int = Field(300, ge=1)
+    classes: list[str] | None = Field(None, description="allow-list of class names; None = all")
+    class_map: dict[str, str] = Field(default_factory=dict, description="rename classes, e.g. {truck = 'car'}")
+    dilate: float = Field(0.0, ge=0, le=1, description="grow boxes by this fraction (seed 003 alpha = 0.1)")
+    grayscale: bool = False
+    input_size: int | None = Field(None, ge=32)
+    threads: int | None = Field(None, ge=1)
+    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"])
+    delegate: str | None = Field(None, description="path of a LiteRT external delegate .so")
+    delegate_options: dict[str, str] = Field(default_factory=dict)
+    track: bool = False
+
+
+class DepthConfig(_Section):
+    """Monocular depth (see ``clearway.depth``)."""
+
+    enabled: bool = False
+    model: str | None = None
+    normalise: Literal["minmax", "percentile"] = "minmax"
+    percentile: tuple[float, float] = (2.0, 98.0)
+    passes: int = Field(1, ge=1, le=5, description="stochastic passes for uncertainty (seed 003 N = 1-5)")
+    uncertainty: Literal["auto", "mc_dropout", "tta"] = "auto"
+    threads: int | None = Field(None, ge=1)
+
+
+class StereoConfig(_Section):
+    """Stereo disparity and metric distance (see ``clearway.stereo``). Defaults are seed 004's tuned SGBM."""
+
+    enabled: bool = False
+    calibration: str | None = None
+    rectified: bool = True
+    mode: Literal["sgbm", "3way", "hh", "hh4"] = "sgbm"
+    min_disparity: int = 0
+    num_disparities: int = Field(64, ge=16, multiple_of=16)
+    block_size: int = Field(5, ge=1)
+    p1: int | None = Field(None, description="default 8*3*block_size^2")
+    p2: int | None = Field(None, description="default 32*3*block_size^2")
+    uniqueness_ratio: int = Field(10, ge=0)
+    speckle_window_size: int = Field(100, ge=0)
+    speckle_range: int = Field(32, ge=0)
+    disp12_max_diff: int = 1
+    pre_filter_cap: int = 63
+    downscale: float = Field(1.0, gt=0, le=1, description="match at this scale, rescale the disparity")
+    wls: bool = Field(False, description="WLS filtering (needs opencv-contrib)")
+    box_shrink: float = Field(0.5, gt=0, le=1, description="per-object distance from the central part of the box")
+    min_valid_px: int = Field(20, ge=1)
+
+
+class FusionConfig(_Section):
+    """Uncertainty-guided fusion and forward-path decision (seed 003 Alg. 3, eq. 3.6-3.8)."""
+
+    enabled: bool = False
+    tau_u: float = 0.3
+    clip_low: float = 0.4
+    clip_high: float = 0.8
+    blur: int = Field(5, ge=1)
+    half_resolution: bool = False
+    tau_nav: float = 0.4
+    tau_conf: float = 0.35
+
+
+class GridConfig(_Section):
+    """The obstacle matrix (seed 000 §III-C/D)."""
+
+    rows: int = Field(6, ge=1, le=64)
+    cols: int = Field(8, ge=1, le=64)
+    min_overlap: float = Field(0.0, ge=0, le=1, description="min fraction of a cell a box must cover")
+    score_threshold: float = Field(0.5, ge=0, le=1)
+    score_reduce: Literal["max", "mean"] = "max"
+    dense_threshold: float = Field(0.5, ge=0, le=1)
+    dense_mode: Literal["share", "mean"] = "share"
+    dense_share: float = Field(0.1, ge=0, le=1)
+    max_range_m: float | None = Field(None, gt=0, description="only obstacles nearer than this are marked")
+    smoothing_n: int = Field(5, ge=1, description="majority-vote window (seed 000 N = 5)")
+    direction: bool = True
+
+
+class ReasoningConfig(_Section):
+    """Zones, tiers, ground hazard and the decision engine (seed 002)."""
+
+    enabled: bool = True
+    zone_left: float = 0.33
+    zone_right: float = 0.66
+    near: float = 0.67
+    far: float = 0.33
+    near_m: float = 2.0
+    far_m: float = 5.0
+    tier_sample: Literal["center", "median"] = "center"
+    hazard: Literal["seed", "ground_plane", "off"] = "seed"
+    hazard_threshold: float = 0.25
+    class_weights: dict[str, float] = Field(default_factory=dict)
+    weight_distance: float = 1.0
+    weight_class: float = 1.0
+    weight_confidence: float = 1.0
+
+
+class CollisionConfig(_Section):
+    """Forward-collision warning (seed 004 §4, openpilot-style defaults)."""
+
+    enabled: bool = False
+    speed_mps: float = Field(0.0, ge=0)
+    reaction_s: float = Field(1.0, ge=0)
+    decel_mps2: float = Field(6.0, gt=0)
+    ttc_warning_s: float = Field(2.5, gt=0)
+    ttc_caution_s: float = Field(4.0, gt=0)
+    hold_frames: int = Field(3, ge=1)
+    cooldown_s: float = Field(5.0, ge=0)
+
+
+class SpeechConfig(_Section):
+    """Spoken guidance (seed 002 §3.6)."""
+
+    enabled: bool = False
+    backend: Literal["auto", "espeak", "pyttsx3", "gtts", "none"] = "auto"
+    repeat_delay_s: float = Field(4.0, ge=0)
+    language: str = "en"
+    rate_wpm: int = Field(175, ge=50, le=500)
+    play: bool = False
+    wav: str | None = Field(None, description="write all spoken guidance into this WAV")
+
+
+class OutputConfig(_Section):
+    """Where results go (see ``clearway.io``)."""
+
+    video: str | None = None
+    jsonl: str | None = None
+    udp: str | None = Field(None, description="host:port for the packed grid message")
+    serial: str | None = Field(None, description="serial device for the packed grid message")
+    baudrate: int = 115200
+    show: bool = False
+    inset: Literal["auto", "depth", "disparity", "none"] = "auto"
+
+
+class StageSpec(_Section):
+    """A user stage plugged in by import path ``package.module:factory``."""
+
+    group: Literal["perception", "mapping", "reasoning", "outputs"]
+    factory: str
+    options: dict[str, Any] = Field(default_factory=dict)
+
+
+class PipelineConfig(_Section):
+    concurrent: bool = Field(True, description="run detection and depth concurrently")
+    stale_after_s: float = Field(1.0, gt=0, description="safe stop when perception is older than this")
+    extra_stages: list[StageSpec] = Field(default_factory=list)
+
+
+class Config(_Section):
+    """The whole configuration. ``Config()`` is a valid, detector-less default."""
+
+    preset: str | None = None
+    source: SourceConfig = Field(default_factory=SourceConfig)
+    detector: DetectorConfig = Field(default_factory=DetectorConfig)
+    depth: DepthConfig = Field(default_factory=DepthConfig)
+    stereo: StereoConfig = Field(default_factory=StereoConfig)
+    fusion: FusionConfig = Field(default_factory=FusionConfig)
+    grid: GridConfig = Field(default_factory=GridConfig)
+    reasoning: ReasoningConfig = Field(default_factory=ReasoningConfig)
+    collision: CollisionConfig = Field(default_factory=CollisionConfig)
+    speech: SpeechConfig = Field(default_factory=SpeechConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+    pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
+
+    @model_validator(mode="after")
+    def _check(self) -> Config:
+        if self.reasoning.zone_left >= self.reasoning.zone_right:
+            raise ValueError("reasoning.zone_left must be below reasoning.zone_right")
+        if self.reasoning.far >= self.reasoning.near:
+            raise ValueError("reasoning.far must be below reasoning.near")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _format_error(exc: ValidationError) -> str:
+    lines = []
+    for err in exc.errors():
+        key = ".".join(str(p) for p in err["loc"]) or "<config>"
+        if err["type"] == "extra_forbidden":
+            lines.append(f"unknown key '{key}'")
+        else:
+            lines.append(f"'{key}': {err['msg']} (got {err.get('input')!r})")
+    return "invalid config: " + "; ".join(lines)
+
+
+def _deep_merge(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in update.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _deep_merge(dict(out[k]), v)
+        else:
+            out[k] = v
+    return out
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a TOML (``.toml``) or YAML (``.yaml``/``.yml``) file into a dict."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    text = path.read_text(encoding="utf-8")
+    try:
+        if path.suffix in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text) or {}
+        else:
+            data = tomllib.loads(text)
+    except Exception as exc:
+        raise ConfigError(f"cannot parse {path}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a table/mapping")
+    return data
+
+
+def preset_dict(name: str) -> dict[str, Any]:
+    """The raw settings of a shipped preset."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset '{name}'; choose one of {', '.join(PRESETS)}")
+    text = resources.files("clearway.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    data["preset"] = name
+    return data
+
+
+def parse_override(item: str) -> dict[str, Any]:
+    """``"grid.rows=9"`` -> ``{"grid": {"rows": 9}}``; the value is read as TOML, else as a string."""
+    if "=" not in item:
+        raise ConfigError(f"override '{item}' must look like section.key=value")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"override '{item}' has no key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    node: dict[str, Any] = {}
+    cur = node
+    parts = key.split(".")
+    for p in parts[:-1]:
+        cur[p] = {}
+        cur = cur[p]
+    cur[parts[-1]] = value
+    return node
+
+
+def load_config(
+    path: str | Path | None = None,
+    preset: str | None = None,
+    overrides: Sequence[str] | Mapping[str, Any] = (),
+) -> Config:
+    """Build a validated :class:`Config` from a preset, a file and overrides."""
+    data: dict[str, Any] = {}
+    file_data = read_config_file(path) if path is not None else {}
+    preset = preset or file_data.get("preset")
+    if preset:
+        data = preset_dict(preset)
+    data = _deep_merge(data, file_data)
+    if isinstance(overrides, Mapping):
+        data = _deep_merge(data, overrides)
+    else:
+        for item in overrides:
+            data = _deep_merge(data, parse_override(item))
+    return config_from_dict(data)
+
+
+def config_from_dict(data: Mapping[str, Any]) -> Config:
+    try:
+        return Config.model_validate(dict(data))
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc)) from None
+
+
+def with_overrides(config: Config, overrides: Mapping[str, Any]) -> Config:
+    """A copy of ``config`` with nested ``overrides`` applied and re-validated."""
+    return config_from_dict(_deep_merge(config.to_dict(), overrides))
