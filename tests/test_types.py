@@ -148,6 +148,7 @@ def test_frame_result_json_roundtrip():
         grid=ObstacleGrid(np.zeros((6, 8), bool)),
         decision=Decision(Action.TURN_LEFT, "Person ahead. Turn left.", ("person in center",), Severity.WARNING,
                           "center_blocked"),
+        proposals={"grid_direction": Decision(Action.FORWARD, "Path clear.", rule="grid")},
         warnings=[HazardWarning("collision", "warning", "Car ahead", 2, None, 4.0, 1.2)],
         timings={"detector": 12.5, "total": 20.0},
         errors=[StageError("depth", "ValueError", "boom")],
@@ -156,7 +157,7 @@ def test_frame_result_json_roundtrip():
     text = json.dumps(r.to_dict())
     back = FrameResult.from_dict(json.loads(text))
     assert back.frame.index == 7 and back.frame.width == 64
-    assert back.decision == r.decision
+    assert back.decision == r.decision and back.proposals == r.proposals
     assert back.warnings[0].ttc_s == pytest.approx(1.2)
     assert back.errors[0].stage == "depth" and not back.ok
     assert len(back.detections) == 3 and back.timings["detector"] == 12.5

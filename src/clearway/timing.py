@@ -64,3 +64,27 @@ def measure(fn: Callable[[], object], runs: int = 400, warmup: int = 20, warmup_
             fn()
         samples.append((time.perf_counter() - t0) * 1e3 / inner)
     return Stats.of(samples)
+
+
+@dataclass
+class BenchRow:
+    """One line of a benchmark table: a named measurement, optionally against a baseline.
+
+    ``ratio`` is ``baseline.median / stats.median`` (how many times faster than the baseline),
+    measured in the same run; ``target_ms`` is the issue's speed target, if any.
+    """
+
+    name: str
+    stats: Stats
+    baseline: str | None = None
+    ratio: float | None = None
+    target_ms: float | None = None
+    note: str = ""
+
+    @property
+    def meets_target(self) -> bool | None:
+        return None if self.target_ms is None else self.stats.median < self.target_ms
+
+    def to_dict(self) -> dict[str, object]:
+        return {"name": self.name, "stats": self.stats.to_dict(), "baseline": self.baseline, "ratio": self.ratio,
+                "target_ms": self.target_ms, "meets_target": self.meets_target, "note": self.note}

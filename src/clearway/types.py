@@ -551,9 +551,14 @@ class FrameResult:
         detections: objects from the detector (``None`` if no detector ran).
         depth: monocular depth (``None`` if disabled).
         disparity: stereo disparity (``None`` if not stereo).
-        obstacle_map: optional ``H x W`` float32 fused obstacle likelihood in [0, 1].
+        obstacle_map: optional ``H x W`` float32 obstacle likelihood in [0, 1] at frame
+            resolution (the fused map of seed 003, or stereo obstacles above the ground).
+        score_map: optional ``h x w`` float32 class-probability map of a dense/grid detector
+            (FOMO-style, e.g. 12 x 12), covering the whole frame; 1 = object.
         grid_raw: the obstacle grid of this frame alone.
         grid: the temporally smoothed grid (what decisions use).
+        proposals: decisions proposed by sub-systems before the decision engine merges them,
+            keyed by source (``"grid_direction"``, ``"forward_path"``, ...).
         decision: the navigation decision.
         warnings: hazard / collision warnings.
         timings: per-stage wall time in **milliseconds** (``"total"`` for the frame).
@@ -566,8 +571,10 @@ class FrameResult:
     depth: DepthMap | None = None
     disparity: Disparity | None = None
     obstacle_map: np.ndarray | None = None
+    score_map: np.ndarray | None = None
     grid_raw: ObstacleGrid | None = None
     grid: ObstacleGrid | None = None
+    proposals: dict[str, Decision] = field(default_factory=dict)
     decision: Decision | None = None
     warnings: list[HazardWarning] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
@@ -588,6 +595,7 @@ class FrameResult:
             "detections": None if self.detections is None else self.detections.to_list(),
             "grid_raw": None if self.grid_raw is None else self.grid_raw.to_dict(),
             "grid": None if self.grid is None else self.grid.to_dict(),
+            "proposals": {k: v.to_dict() for k, v in self.proposals.items()},
             "decision": None if self.decision is None else self.decision.to_dict(),
             "warnings": [w.to_dict() for w in self.warnings],
             "timings_ms": {k: round(float(v), 4) for k, v in self.timings.items()},
@@ -607,6 +615,7 @@ class FrameResult:
             detections=None if d.get("detections") is None else Detections.from_list(d["detections"]),
             grid_raw=None if d.get("grid_raw") is None else ObstacleGrid.from_dict(d["grid_raw"]),
             grid=None if d.get("grid") is None else ObstacleGrid.from_dict(d["grid"]),
+            proposals={k: Decision.from_dict(v) for k, v in d.get("proposals", {}).items()},
             decision=None if d.get("decision") is None else Decision.from_dict(d["decision"]),
             warnings=[HazardWarning.from_dict(w) for w in d.get("warnings", [])],
             timings=dict(d.get("timings_ms", {})),
