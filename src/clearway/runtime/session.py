@@ -1,0 +1,187 @@
+"""Inference sessions: ONNX Runtime and LiteRT (``ai-edge-litert``, else ``tflite-runtime``)."""
+
+from __future__ import annotations
+
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError, MissingExtraError, ModelError
+from .quant import TensorSpec, dequantize, quantize
+
+_ORT_TYPES = {
+    "tensor(float)": np.float32,
+    "tensor(float16)": np.float16,
+    "tensor(double)": np.float64,
+    "tensor(int8)": np.int8,
+    "tensor(uint8)": np.uint8,
+    "tensor(int32)": np.int32,
+    "tensor(int64)": np.int64,
+    "tensor(bool)": np.bool_,
+}
+
+
+class Session(ABC):
+    """A loaded model. ``run`` takes and returns real-valued arrays in graph order."""
+
+    backend: str = ""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.inputs: list[TensorSpec] = []
+        self.outputs: list[TensorSpec] = []
+
+    @abstractmethod
+    def _invoke(self, arrays: list[np.ndarray]) -> list[np.ndarray]: ...
+
+    def run(self, inputs: Sequence[np.ndarray] | Mapping[str, np.ndarray], raw: bool = False) -> list[np.ndarray]:
+        """Run the model.
+
+        Args:
+            inputs: one array per input (or a name -> array mapping), real values
+                unless ``raw``; shapes must match the model's fixed dimensions.
+            raw: pass inputs through and return outputs as stored (no (de)quantisation).
+        """
+        if isinstance(inputs, Mapping):
+            try:
+                inputs = [inputs[s.name] for s in self.inputs]
+            except KeyError as exc:
+                raise InputError(f"{self.path.name}: missing input {exc}; model inputs are "
+                                 f"{[s.name for s in self.inputs]}") from None
+        if len(inputs) != len(self.inputs):
+            raise InputError(f"{self.path.name}: expected {len(self.inputs)} inputs, got {len(inputs)}")
+        arrays = []
+        for x, spec in zip(inputs, self.inputs):
+            x = np.asarray(x)
+            fixed = [(i, d) for i, d in enumerate(spec.shape) if d > 0]
+            if x.ndim != len(spec.shape) or any(x.shape[i] != d for i, d in fixed):
+                raise InputError(f"{self.path.name}: input '{spec.name}' expects shape {list(spec.shape)}, "
+                                 f"got {list(x.shape)}")
+            arrays.append(np.ascontiguousarray(x if raw else quantize(x, spec)))
+        outs = self._invoke(arrays)
+        return outs if raw else [dequantize(o, s) for o, s in zip(outs, self.outputs)]
+
+    def describe(self) -> str:
+        lines = [f"{self.path.name} ({self.backend})"]
+        lines += [f"  in  {s.describe()}" for s in self.inputs]
+        lines += [f"  out {s.describe()}" for s in self.outputs]
+        return "\n".join(lines)
+
+
+class OnnxSession(Session):
+    """ONNX Runtime session; execution providers are tried in the given order."""
+
+    backend = "onnxruntime"
+
+    def __init__(self, path: Path, threads: int | None = None, providers: Sequence[str] | None = None):
+        super().__init__(path)
+        import onnxruntime as ort
+
+        opts = ort.SessionOptions()
+        if threads:
+            opts.intra_op_num_threads = threads
+        opts.log_severity_level = 3
+        available = ort.get_available_providers()
+        wanted = list(providers or ["CPUExecutionProvider"])
+        chosen = [p for p in wanted if p in available] or ["CPUExecutionProvider"]
+        try:
+            self._sess = ort.InferenceSession(str(path), sess_options=opts, providers=chosen)
+        except Exception as exc:
+            raise ModelError(f"cannot load ONNX model {path}: {exc}") from None
+        self.providers = self._sess.get_providers()
+        self.inputs = [self._spec(t) for t in self._sess.get_inputs()]
+        self.outputs = [self._spec(t) for t in self._sess.get_outputs()]
+        self._names = [t.name for t in self.outputs]
+
+    @staticmethod
+    def _spec(t: Any) -> TensorSpec:
+        shape = tuple(d if isinstance(d, int) and d > 0 else -1 for d in t.shape)
+        return TensorSpec(t.name, shape, np.dtype(_ORT_TYPES.get(t.type, np.float32)))
+
+    def _invoke(self, arrays: list[np.ndarray]) -> list[np.ndarray]:
+        feed = {s.name: a for s, a in zip(self.inputs, arrays)}
+        return list(self._sess.run(self._names, feed))
+
+
+def _litert() -> tuple[Any, Any]:
+    try:
+        from ai_edge_litert.interpreter import Interpreter, load_delegate
+    except ImportError:
+        try:
+            from tflite_runtime.interpreter import Interpreter, load_delegate  # type: ignore[no-redef]
+        except ImportError:
+            raise MissingExtraError(
+                "running .tflite models needs LiteRT: pip install 'clearway[tflite]' "
+                "(ai-edge-litert; tflite-runtime also works)"
+            ) from None
+    return Interpreter, load_delegate
+
+
+class TFLiteSession(Session):
+    """LiteRT interpreter with optional external delegate (e.g. an NPU's ``libvx_delegate.so``)."""
+
+    backend = "litert"
+
+    def __init__(self, path: Path, threads: int | None = None, delegate: str | None = None,
+                 delegate_options: Mapping[str, str] | None = None):
+        super().__init__(path)
+        Interpreter, load_delegate = _litert()
+        delegates = []
+        if delegate:
+            if not os.path.isfile(delegate):
+                raise ModelError(f"delegate library not found: {delegate}")
+            try:
+                delegates.append(load_delegate(delegate, dict(delegate_options or {})))
+            except Exception as exc:
+                raise ModelError(f"cannot load delegate {delegate}: {exc}") from None
+        self.delegate = delegate
+        try:
+            self._interp = Interpreter(model_path=str(path), num_threads=threads,
+                                       experimental_delegates=delegates or None)
+            self._interp.allocate_tensors()
+        except Exception as exc:
+            raise ModelError(f"cannot load TFLite model {path}: {exc}") from None
+        self._in = self._interp.get_input_details()
+        self._out = self._interp.get_output_details()
+        self.inputs = [self._spec(d) for d in self._in]
+        self.outputs = [self._spec(d) for d in self._out]
+
+    @staticmethod
+    def _spec(d: Mapping[str, Any]) -> TensorSpec:
+        q = d.get("quantization_parameters") or {}
+        scales = np.asarray(q.get("scales", []), np.float32)
+        zps = np.asarray(q.get("zero_points", []), np.int64)
+        quantized = scales.size > 0 and np.issubdtype(np.dtype(d["dtype"]), np.integer)
+        shape = tuple(int(s) for s in d.get("shape_signature", d["shape"]))
+        return TensorSpec(
+            d["name"], shape, np.dtype(d["dtype"]),
+            scales if quantized else None,
+            zps if quantized else None,
+            int(q.get("quantized_dimension", 0)) if quantized and scales.size > 1 else None,
+        )
+
+    def _invoke(self, arrays: list[np.ndarray]) -> list[np.ndarray]:
+        for d, a in zip(self._in, arrays):
+            self._interp.set_tensor(d["index"], a)
+        self._interp.invoke()
+        return [self._interp.get_tensor(d["index"]).copy() for d in self._out]
+
+
+def open_session(path: str | Path, *, threads: int | None = None, providers: Sequence[str] | None = None,
+                 delegate: str | None = None, delegate_options: Mapping[str, str] | None = None) -> Session:
+    """Load ``.onnx`` with ONNX Runtime or ``.tflite`` with LiteRT; errors name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"model file not found: {path}")
+    if path.stat().st_size < 16:
+        raise ModelError(f"{path} is too small to be a model ({path.stat().st_size} bytes)")
+    suffix = path.suffix.lower()
+    if suffix == ".onnx":
+        return OnnxSession(path, threads, providers)
+    if suffix == ".tflite":
+        return TFLiteSession(path, threads, delegate, delegate_options)
+    raise ModelError(f"unsupported model format '{suffix}' for {path} (expected .onnx or .tflite)")
