@@ -1,0 +1,82 @@
+"""Sidebar settings of the web app, as plain data, and their mapping onto the pipeline config.
+
+Kept free of Streamlit so the mapping is unit-tested: the app reads widget
+values into :class:`WebSettings`, and :func:`settings_to_config` turns them into
+a validated :class:`~clearway.config.Config` (errors are ``ConfigError`` naming
+the key, shown in the page).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..config import Config, config_from_dict, load_config
+
+SPEECH_BACKENDS = ("auto", "espeak", "pyttsx3", "gtts", "none")
+TARGET_WIDTHS = (0, 320, 480, 640, 960, 1280)  # 0 = keep the camera's resolution
+
+
+@dataclass
+class WebSettings:
+    """Everything the sidebar can change at run time."""
+
+    preset: str | None = None
+    detector_enabled: bool = True
+    model: str | None = None
+    target_width: int = 640
+    skip: int = 1
+    conf: float = 0.25
+    classes: list[str] = field(default_factory=list)
+    depth_enabled: bool = False
+    depth_model: str | None = None
+    rows: int = 6
+    cols: int = 8
+    smoothing_n: int = 5
+    speech_backend: str = "auto"
+    repeat_delay_s: float = 4.0
+
+    @classmethod
+    def from_config(cls, config: Config) -> WebSettings:
+        return cls(
+            preset=config.preset,
+            detector_enabled=config.detector.enabled,
+            model=config.detector.model,
+            target_width=config.source.target_width or 0,
+            skip=config.source.skip,
+            conf=config.detector.conf,
+            classes=list(config.detector.classes or []),
+            depth_enabled=config.depth.enabled,
+            depth_model=config.depth.model,
+            rows=config.grid.rows,
+            cols=config.grid.cols,
+            smoothing_n=config.grid.smoothing_n,
+            speech_backend=config.speech.backend,
+            repeat_delay_s=config.speech.repeat_delay_s,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def settings_to_config(settings: WebSettings, base_overrides: dict[str, Any] | None = None) -> Config:
+    """The pipeline config for these settings.
+
+    The preset (if any) is the base, then ``base_overrides`` (from the command
+    line), then the sidebar values. Speech is synthesised for the browser by the
+    app itself, so the pipeline's server-side speech stage and file outputs are off.
+    """
+    base = load_config(preset=settings.preset, overrides=base_overrides or {}).to_dict()
+    base["source"].update(target_width=settings.target_width or None, skip=settings.skip)
+    base["detector"].update(
+        enabled=settings.detector_enabled and bool(settings.model),
+        model=settings.model or None,
+        conf=settings.conf,
+        classes=list(settings.classes) or None,
+    )
+    base["depth"].update(enabled=settings.depth_enabled and bool(settings.depth_model),
+                         model=settings.depth_model or None)
+    base["grid"].update(rows=settings.rows, cols=settings.cols, smoothing_n=settings.smoothing_n)
+    base["speech"].update(enabled=False, backend=settings.speech_backend, repeat_delay_s=settings.repeat_delay_s)
+    base["output"].update(video=None, jsonl=None, udp=None, serial=None, show=False)
+    return config_from_dict(base)
