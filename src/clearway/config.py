@@ -129,22 +129,34 @@ class GridConfig(_Section):
 
 
 class ReasoningConfig(_Section):
-    """Zones, tiers, ground hazard and the decision engine (seed 002)."""
+    """Zones, tiers, ground hazard and the decision engine (seed 002 §3.4-3.5; see docs/reasoning.md)."""
 
     enabled: bool = True
-    zone_left: float = 0.33
-    zone_right: float = 0.66
-    near: float = 0.67
-    far: float = 0.33
-    near_m: float = 2.0
-    far_m: float = 5.0
-    tier_sample: Literal["center", "median"] = "center"
+    zone_left: float = Field(0.33, gt=0, lt=1, description="Left zone when box centre x / width < this")
+    zone_right: float = Field(0.66, gt=0, lt=1, description="Right zone when box centre x / width > this")
+    near: float = Field(0.67, ge=0, le=1, description="Near tier when nearness >= this (seed §3.5)")
+    far: float = Field(0.33, ge=0, le=1, description="Far tier when nearness < this (seed §3.5)")
+    near_m: float = Field(2.0, gt=0, description="metric Near tier when distance < this, metres")
+    far_m: float = Field(5.0, gt=0, description="metric Far tier when distance >= this, metres")
+    tier_sample: Literal["center", "median"] = Field(
+        "center", description="nearness at the box centre pixel (seed) or median of the central half of the box")
+    unknown_policy: Literal["caution", "medium", "ignore"] = Field(
+        "caution", description="Center objects with unknown distance: advise caution, treat as Medium, or ignore")
     hazard: Literal["seed", "ground_plane", "off"] = "seed"
-    hazard_threshold: float = 0.25
-    class_weights: dict[str, float] = Field(default_factory=dict)
-    weight_distance: float = 1.0
-    weight_class: float = 1.0
-    weight_confidence: float = 1.0
+    hazard_threshold: float = Field(0.25, ge=0, le=1, description="nearness gap that flags a ground drop")
+    hazard_stride: int = Field(1, ge=1, le=16, description="sample every n-th pixel of the hazard strips")
+    class_weights: dict[str, float] = Field(
+        default_factory=lambda: {
+            "person": 1.0, "pedestrian": 1.0, "car": 1.0, "truck": 1.0, "bus": 1.0, "van": 1.0,
+            "motorcycle": 1.0, "bicycle": 0.9, "cyclist": 0.9, "dog": 0.8, "train": 1.0,
+        },
+        description="class name -> risk weight (unlisted classes use default_class_weight)",
+    )
+    default_class_weight: float = Field(0.7, ge=0)
+    weight_distance: float = Field(1.0, ge=0, description="exponent of proximity in an object's risk")
+    weight_class: float = Field(1.0, ge=0, description="exponent of the class weight in an object's risk")
+    weight_confidence: float = Field(1.0, ge=0, description="exponent of the confidence in an object's risk")
+    language: str = Field("en", description="message vocabulary (clearway.reasoning.messages.VOCABULARY)")
 
 
 class CollisionConfig(_Section):
@@ -161,14 +173,20 @@ class CollisionConfig(_Section):
 
 
 class SpeechConfig(_Section):
-    """Spoken guidance (seed 002 §3.6)."""
+    """Spoken guidance (seed 002 §3.6; see docs/speech.md)."""
 
     enabled: bool = False
-    backend: Literal["auto", "espeak", "pyttsx3", "gtts", "none"] = "auto"
-    repeat_delay_s: float = Field(4.0, ge=0)
+    backend: Literal["auto", "espeak", "pyttsx3", "gtts", "none"] = Field(
+        "auto", description="auto = espeak-ng, else pyttsx3, else silent; gtts is online and never chosen by auto")
+    repeat_delay_s: float = Field(4.0, ge=0, description="repeat an unchanged message after this many seconds")
+    similarity: float = Field(0.85, ge=0, le=1, description="messages at least this similar count as the same")
+    interrupt_critical: bool = Field(True, description="a new CRITICAL message cuts off the one playing")
+    stale_after_s: float = Field(1.5, gt=0, description="drop a message not synthesised within this time")
     language: str = "en"
+    voice: str | None = Field(None, description="espeak-ng voice name (default: language)")
     rate_wpm: int = Field(175, ge=50, le=500)
-    play: bool = False
+    play: bool = Field(False, description="play through aplay/paplay/ffplay when one is installed")
+    player: str | None = Field(None, description="player command; default: first of aplay, paplay, ffplay")
     wav: str | None = Field(None, description="write all spoken guidance into this WAV")
 
 
