@@ -143,7 +143,9 @@ class ReasoningConfig(_Section):
     unknown_policy: Literal["caution", "medium", "ignore"] = Field(
         "caution", description="Center objects with unknown distance: advise caution, treat as Medium, or ignore")
     hazard: Literal["seed", "ground_plane", "off"] = "seed"
-    hazard_threshold: float = Field(0.25, ge=0, le=1, description="nearness gap that flags a ground drop")
+    hazard_threshold: float = Field(0.25, ge=0, le=1, description="seed rule: bottom - mid gap that flags a drop")
+    plane_threshold: float = Field(
+        0.25, gt=0, le=1, description="ground_plane: relative nearness deficit of the mid strip that flags a drop")
     hazard_stride: int = Field(1, ge=1, le=16, description="sample every n-th pixel of the hazard strips")
     class_weights: dict[str, float] = Field(
         default_factory=lambda: {

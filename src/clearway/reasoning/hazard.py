@@ -18,8 +18,10 @@ is an affine function of the image row (v-disparity), and that stays true after
 any affine normalisation of inverse depth (MiDaS-style relative maps). It fits
 ``nearness = a * row + b`` to the row medians of the bottom strip, predicts the
 mid strip from the fitted plane and flags a drop when the mid strip is farther
-than the floor plane predicts by more than the threshold. Rows where the plane
-predicts nearness <= 0 (at or above the horizon) are not ground and are skipped.
+than the floor plane predicts by more than a *relative* threshold
+(``(predicted - observed) / predicted > 0.25``: the mid strip's inverse depth is
+more than a quarter below the floor's). Rows where the plane predicts nearness
+<= 0.05 (at or above the horizon) are not ground and are skipped.
 """
 
 from __future__ import annotations
@@ -110,8 +112,14 @@ def _row_medians(nearness: np.ndarray, rows: tuple[float, float], stride: int) -
 
 
 def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: int = 1,
-                       min_rows: int = 3) -> GroundCheck:
-    """Ground-plane consistency: is the mid strip farther than the floor fitted in the bottom strip?"""
+                       min_rows: int = 3, min_pred: float = 0.05) -> GroundCheck:
+    """Ground-plane consistency: is the mid strip farther than the floor fitted in the bottom strip?
+
+    ``score`` is the median over mid-strip rows of the *relative* nearness deficit
+    ``(predicted - observed) / predicted`` (0 on a flat floor, 1 = infinitely far,
+    negative = something nearer than the floor); a hazard when it exceeds ``threshold``.
+    Rows whose predicted nearness is ``<= min_pred`` (at or near the horizon) are skipped.
+    """
     nearness = np.asarray(nearness)
     h = nearness.shape[0]
     mid, bottom = strip_medians(nearness, stride)
@@ -125,10 +133,10 @@ def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: in
         return GroundCheck(False, "ground_plane", mid, bottom, nan, threshold,
                            "bottom strip does not look like a floor (nearness does not grow downwards)")
     pred = a * (rm / h) + b
-    below_horizon = pred > 0
+    below_horizon = pred > min_pred
     if not below_horizon.any():
         return GroundCheck(False, "ground_plane", mid, bottom, nan, threshold, "mid strip is above the horizon")
-    score = float(np.median(pred[below_horizon] - nm[below_horizon]))
+    score = float(np.median((pred[below_horizon] - nm[below_horizon]) / pred[below_horizon]))
     hazard = bool(score > threshold)
     reason = (f"mid strip is farther than the floor plane predicts by {score:.2f} > {threshold:.2f}"
               if hazard else f"floor plane consistent (deficit {score:.2f} <= {threshold:.2f})")
@@ -136,14 +144,18 @@ def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: in
 
 
 def ground_check(nearness: np.ndarray, method: str = "seed", threshold: float = 0.25,
-                 stride: int = 1) -> GroundCheck | None:
-    """Dispatch on ``method`` (``"seed" | "ground_plane" | "off"``; ``"off"`` gives ``None``)."""
+                 stride: int = 1, plane_threshold: float = 0.25) -> GroundCheck | None:
+    """Dispatch on ``method`` (``"seed" | "ground_plane" | "off"``; ``"off"`` gives ``None``).
+
+    ``threshold`` is the seed rule's absolute nearness gap, ``plane_threshold`` the ground-plane
+    check's relative deficit.
+    """
     if method == "off":
         return None
     if method == "seed":
         return seed_ground_check(nearness, threshold, stride)
     if method == "ground_plane":
-        return ground_plane_check(nearness, threshold, stride)
+        return ground_plane_check(nearness, plane_threshold, stride)
     from ..errors import ConfigError
 
     raise ConfigError(f"unknown reasoning.hazard method {method!r}; use seed, ground_plane or off")

@@ -32,7 +32,8 @@ class ReasoningStage:
         ground = None
         if result.depth is not None and cfg.hazard != "off":
             with timer(result, "reasoning.ground"):
-                ground = ground_check(result.depth.nearness, cfg.hazard, cfg.hazard_threshold, cfg.hazard_stride)
+                ground = ground_check(result.depth.nearness, cfg.hazard, cfg.hazard_threshold, cfg.hazard_stride,
+                                      cfg.plane_threshold)
             result.extras["ground"] = ground.to_dict()
         with timer(result, "reasoning.zones"):
             objects = classify(result.detections, result.depth, result.frame.width, cfg)
