@@ -372,3 +372,15 @@ def test_bad_inputs_never_raise(case):
 
 def test_build_respects_enabled():
     assert build(load_config(overrides={"reasoning": {"enabled": False}})) is None
+
+
+def test_benchmark_rows():
+    from clearway.reasoning import benchmarks
+
+    rows = benchmarks.run(quick=True)
+    names = [r.name for r in rows]
+    assert names[:2] == ["reasoning.step empty frame", "reasoning.step 20 objects"]
+    step = rows[1]
+    assert step.target_ms == 0.2 and step.baseline == names[0] and step.ratio > 0 and step.stats.n == 200
+    d = decide(classify(*benchmarks.scene(20)[:2], 640))
+    assert d.reasons

@@ -91,14 +91,17 @@ def object_risk(objects: SceneObjects, config=None) -> np.ndarray:
     return prox ** cfg.weight_distance * cls ** cfg.weight_class * conf ** cfg.weight_confidence
 
 
-def _describe(objects: SceneObjects, i: int) -> str:
-    d = objects.distance_m[i]
-    where = f"{objects.zone[i]}, {objects.tier[i]}"
-    if np.isfinite(d):
-        where += f", {d:.1f} m"
-    elif np.isfinite(objects.nearness[i]):
-        where += f", nearness {objects.nearness[i]:.2f}"
-    return f"{objects.class_name[i]} #{i} ({where}, conf {objects.confidence[i]:.2f})"
+def _describer(objects: SceneObjects):
+    """``describe(i)`` -> ``"person #3 (center, near, 1.4 m, conf 0.91)"``."""
+    names, zones, tiers = objects.class_name.tolist(), objects.zone.tolist(), objects.tier.tolist()
+    dist, near, conf = objects.distance_m.tolist(), objects.nearness.tolist(), objects.confidence.tolist()
+
+    def describe(i: int) -> str:
+        d, n = dist[i], near[i]
+        extra = f", {d:.1f} m" if d == d else (f", nearness {n:.2f}" if n == n else "")
+        return f"{names[i]} #{i} ({zones[i]}, {tiers[i]}{extra}, conf {conf[i]:.2f})"
+
+    return describe
 
 
 def _ordered_proposals(proposals: Mapping[str, Decision] | None) -> list[tuple[str, Decision]]:
@@ -162,10 +165,11 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
             break
 
     # 4. center blockers -> turn to the lower-risk side
-    zone, tier = objects.zone, objects.tier
+    zone, tier = objects.zone.tolist(), objects.tier.tolist()
     n = len(objects)
+    describe = _describer(objects)
     if n:
-        risk = object_risk(objects, cfg)
+        risk = object_risk(objects, cfg).tolist()
         blocking = (MEDIUM, NEAR, UNKNOWN) if cfg.unknown_policy == "medium" else (MEDIUM, NEAR)
         center = [i for i in range(n) if zone[i] == CENTER and tier[i] in blocking]
         near_left = [i for i in range(n) if zone[i] == LEFT and tier[i] == NEAR]
@@ -173,18 +177,18 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         unknown_center = ([i for i in range(n) if zone[i] == CENTER and tier[i] == UNKNOWN]
                           if cfg.unknown_policy == "caution" else [])
     else:
-        risk = np.zeros(0)
+        risk = []
         center, near_left, near_right, unknown_center = [], [], [], []
     grid = proposals.get("grid_direction") if proposals else None
     if center:
         top = max(center, key=lambda i: risk[i])
-        r_left = float(sum(risk[i] for i in range(n) if zone[i] == LEFT))
-        r_right = float(sum(risk[i] for i in range(n) if zone[i] == RIGHT))
-        why = [f"center_blocked: {_describe(objects, i)}" for i in center]
+        r_left = sum(r for r, z in zip(risk, zone) if z == LEFT)
+        r_right = sum(r for r, z in zip(risk, zone) if z == RIGHT)
+        why = [f"center_blocked: {describe(i)}" for i in center]
         why.append(f"risk left={r_left:.3f} right={r_right:.3f}")
         if near_left and near_right:
-            why += [f"near left: {_describe(objects, i)}" for i in near_left]
-            why += [f"near right: {_describe(objects, i)}" for i in near_right]
+            why += [f"near left: {describe(i)}" for i in near_left]
+            why += [f"near right: {describe(i)}" for i in near_right]
             fired.append(Decision(Action.STOP, say.say("ahead", obj=say.noun(objects.class_name[top]))
                                   + " " + say.say("all_blocked"), tuple(why), Severity.WARNING, "all_blocked"))
         else:
@@ -214,7 +218,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
     if unknown_center:
         top = max(unknown_center, key=lambda i: risk[i])
         fired.append(Decision(Action.CAUTION, say.say("unknown_distance", obj=say.noun(objects.class_name[top])),
-                              tuple(f"center_unknown: {_describe(objects, i)}" for i in unknown_center),
+                              tuple(f"center_unknown: {describe(i)}" for i in unknown_center),
                               Severity.ADVISORY, "center_unknown"))
 
     # 8. collision caution
@@ -226,8 +230,8 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
 
     # 9. isolated near side obstacles -> slight step away
     if near_left or near_right:
-        why = tuple([f"near left: {_describe(objects, i)}" for i in near_left]
-                    + [f"near right: {_describe(objects, i)}" for i in near_right])
+        why = tuple([f"near left: {describe(i)}" for i in near_left]
+                    + [f"near right: {describe(i)}" for i in near_right])
         if near_left and near_right:
             fired.append(Decision(Action.CAUTION, say.say("side_both"), why, Severity.ADVISORY, "side_obstacles"))
         elif near_left:
