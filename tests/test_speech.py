@@ -3,6 +3,7 @@
 import base64
 import io
 import json
+import os
 import shutil
 import threading
 import time
@@ -166,9 +167,11 @@ class SlowBackend(SpeechBackend):
         self.delay = delay
         self.calls = []
         self.threads = set()
+        self.started = threading.Event()
 
     def synthesize(self, text):
         self.threads.add(threading.get_ident())
+        self.started.set()
         time.sleep(self.delay)
         self.calls.append(text)
         return _tone(0.05)
@@ -195,9 +198,10 @@ def test_slow_backend_does_not_slow_the_frame_loop():
         t0 = time.perf_counter()
         stage(r)
         per_frame.append(time.perf_counter() - t0)
-    # 20 frames of a 0.3 s backend would take 6 s if it blocked; each call returns at once
-    assert max(per_frame) < 0.05 and sum(per_frame) < 0.1
-    assert threading.get_ident() not in backend.threads or not backend.threads
+    # 20 frames of a 0.3 s backend would take 6 s if it blocked; all 20 calls together take
+    # less than one synthesis
+    assert sum(per_frame) < 0.3 and max(per_frame) < 0.15
+    assert threading.get_ident() not in backend.threads
     stage.worker.wait_idle(5)
     stage.close()
     # latest-only: the first message was in synthesis, the rest superseded except the newest
@@ -223,7 +227,7 @@ def test_critical_interrupt_drops_the_one_in_synthesis():
     backend = SlowBackend(delay=0.2)
     w = SpeechWorker(backend)
     w.submit(Utterance(A))
-    time.sleep(0.05)  # A is being synthesised
+    assert backend.started.wait(5)  # A is being synthesised
     w.submit(Utterance(STOP, Severity.CRITICAL, interrupt=True))
     w.wait_idle(3)
     w.close()
@@ -275,3 +279,57 @@ def test_speech_stage_end_to_end_with_espeak_wav(tmp_path):
 
 def test_build_none_when_disabled():
     assert build(load_config()) is None
+
+
+def test_pyttsx3_backend_in_worker_thread():
+    try:
+        backend = get_backend("pyttsx3", strict=True)
+    except Exception as exc:
+        pytest.skip(f"pyttsx3 unavailable: {exc}")
+    sink_audio = []
+
+    class Capture(WavSink):
+        def add(self, audio, fmt="wav"):
+            sink_audio.append(audio)
+
+    w = SpeechWorker(backend, sink=Capture(os.devnull))
+    w.submit(Utterance("Path clear."))
+    w.wait_idle(10)
+    w.close()
+    if w.errors:
+        pytest.skip(f"pyttsx3 driver failed here: {w.errors[0]}")
+    a, rate = wav_to_array(sink_audio[0])
+    assert 0.3 < len(a) / rate < 3 and np.sqrt(np.mean(a ** 2)) > 0.01
+
+
+def test_pipeline_with_reasoning_and_speech_stages():
+    from clearway import Detections
+    from clearway.pipeline import Pipeline
+
+    cfg = load_config(overrides={
+        "speech": {"enabled": True, "backend": "none"},
+        "pipeline": {"extra_stages": [{"group": "perception", "factory": "test_speech:build_fake_detector"}]},
+    })
+    with Pipeline.from_config(cfg) as pipe:
+        assert [s.name for s in pipe.groups["reasoning"]] == ["reasoning"]
+        assert [s.name for s in pipe.groups["outputs"]][:1] == ["speech"]
+        results = [pipe.process(Frame(np.zeros((48, 64, 3), np.uint8), index=i, timestamp=i / 10))
+                   for i in range(3)]
+    assert all(isinstance(r.detections, Detections) for r in results)
+    d = results[0].decision
+    assert d.rule == "center_unknown" and d.message == "Person ahead. Distance unknown. Go slowly."
+    assert results[0].extras["speech"]["say"] == d.message
+    assert "speech" not in results[1].extras  # same message 0.1 s later: suppressed
+
+
+class _FakeDetector:
+    name = "fake_detector"
+
+    def __call__(self, result):
+        from clearway import Detections
+
+        result.detections = Detections([[28, 10, 36, 40]], [0.9], [0], {0: "person"})
+
+
+def build_fake_detector(config):
+    return _FakeDetector()

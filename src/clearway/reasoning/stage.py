@@ -36,7 +36,7 @@ class ReasoningStage:
                                       cfg.plane_threshold)
             result.extras["ground"] = ground.to_dict()
         with timer(result, "reasoning.zones"):
-            objects = classify(result.detections, result.depth, result.frame.width, cfg)
+            objects = classify(result.detections, result.depth, result.frame.width, cfg, result.frame.height)
         if result.detections is not None and len(result.detections):
             result.detections.data["zone"] = objects.zone.astype(str)
             result.detections.data["tier"] = objects.tier.astype(str)

@@ -115,13 +115,15 @@ class SceneObjects:
         return len(self.zone)
 
 
-def classify(detections: Detections | None, depth: DepthMap | None, frame_width: int, config=None) -> SceneObjects:
+def classify(detections: Detections | None, depth: DepthMap | None, frame_width: int, config=None,
+             frame_height: int | None = None) -> SceneObjects:
     """Zones and tiers of every detection.
 
     The tier comes from, in order: ``detections.distance_m`` (stereo, metres), the
     depth map's ``metric_m`` sampled in the box, the depth map's nearness sampled in
     the box, else ``"unknown"``. ``config`` is a :class:`~clearway.config.ReasoningConfig`
-    (defaults when ``None``). ``frame_width`` is in pixels of the boxes.
+    (defaults when ``None``). ``frame_width`` / ``frame_height`` are the size of the frame the boxes
+    are in, pixels; a depth map of another size is sampled at the rescaled boxes.
     """
     if config is None:
         from ..config import ReasoningConfig
@@ -140,7 +142,8 @@ def classify(detections: Detections | None, depth: DepthMap | None, frame_width:
     near = np.full(n, np.nan, np.float32)
     if depth is not None:
         sx = depth.shape[1] / max(int(frame_width), 1)
-        boxes = xyxy if sx == 1.0 else xyxy * np.float32(sx)  # depth at frame resolution by contract
+        sy = sx if frame_height is None else depth.shape[0] / max(int(frame_height), 1)
+        boxes = xyxy if sx == sy == 1.0 else xyxy * np.array([sx, sy, sx, sy], np.float32)
         if depth.metric_m is not None and not np.isfinite(dist).all():
             missing = ~np.isfinite(dist)
             dist[missing] = sample_map(depth.metric_m, boxes[missing], config.tier_sample)
