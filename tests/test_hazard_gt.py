@@ -81,13 +81,18 @@ def test_real_frames_seed_rule_false_alarms_plane_rule_does_not():
     assert sum(seed[k].hazard for k in kitti) >= 4
     assert not any(plane[k].hazard for k in kitti)
     assert sum(g.hazard for g in seed.values()) == 7
-    assert sum(g.hazard for g in plane.values()) <= 1  # Adirondack: an armchair seat fills the bottom strip
+    assert sum(g.hazard for g in plane.values()) == 0
+    # the armchair seat filling Adirondack's bottom strip is not taken for a floor
+    assert "not planar" in plane["middlebury Adirondack"].reason
 
 
-@pytest.mark.parametrize("pitch", [15.0, 30.0])
-def test_rendered_scenes(pitch):
+@pytest.mark.parametrize("pitch,noise", [(15.0, 0.0), (30.0, 0.0), (15.0, 0.03), (30.0, 0.03)])
+def test_rendered_scenes(pitch, noise):
+    rng = np.random.default_rng(0)
+
     def both(**kw):
         n = metric_to_nearness(render_ground(pitch, **kw))
+        n = np.clip(n + rng.normal(0, noise, n.shape), 0, 1).astype(np.float32)
         return seed_ground_check(n).hazard, ground_plane_check(n).hazard
 
     assert both() == (True, False)                    # flat floor: the seed's rule false-alarms

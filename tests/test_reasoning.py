@@ -157,6 +157,10 @@ def test_ground_plane_flat_floor_is_consistent_and_step_is_not():
     wall = floor.copy()
     wall[:60] = 0.9
     assert not ground_plane_check(wall).hazard
+    clutter = drop.copy()
+    clutter[75:95:2] = 0.2  # the bottom strip is no plane: no claim either way
+    g = ground_plane_check(clutter)
+    assert not g.hazard and "not planar" in g.reason
 
 
 # --------------------------------------------------------------------------- decision engine branches

@@ -21,7 +21,8 @@ mid strip from the fitted plane and flags a drop when the mid strip is farther
 than the floor plane predicts by more than a *relative* threshold
 (``(predicted - observed) / predicted > 0.25``: the mid strip's inverse depth is
 more than a quarter below the floor's). Rows where the plane predicts nearness
-<= 0.05 (at or above the horizon) are not ground and are skipped.
+<= 0.05 (at or above the horizon) are not ground and are skipped; a bottom strip
+whose row profile is not a line (R^2 < 0.5: an object, clutter) claims nothing.
 """
 
 from __future__ import annotations
@@ -112,13 +113,15 @@ def _row_medians(nearness: np.ndarray, rows: tuple[float, float], stride: int) -
 
 
 def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: int = 1,
-                       min_rows: int = 3, min_pred: float = 0.05) -> GroundCheck:
+                       min_rows: int = 3, min_pred: float = 0.05, min_r2: float = 0.5) -> GroundCheck:
     """Ground-plane consistency: is the mid strip farther than the floor fitted in the bottom strip?
 
     ``score`` is the median over mid-strip rows of the *relative* nearness deficit
     ``(predicted - observed) / predicted`` (0 on a flat floor, 1 = infinitely far,
     negative = something nearer than the floor); a hazard when it exceeds ``threshold``.
     Rows whose predicted nearness is ``<= min_pred`` (at or near the horizon) are skipped.
+    When the line explains less than ``min_r2`` of the bottom strip's row-to-row variance, the
+    bottom strip is not a plane (an object surface, clutter) and no hazard is claimed.
     """
     nearness = np.asarray(nearness)
     h = nearness.shape[0]
@@ -132,6 +135,11 @@ def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: in
     if not a > 0:
         return GroundCheck(False, "ground_plane", mid, bottom, nan, threshold,
                            "bottom strip does not look like a floor (nearness does not grow downwards)")
+    var = float(np.var(nb))
+    r2 = 1.0 - float(np.var(nb - (a * rb / h + b))) / var if var > 0 else 0.0
+    if r2 < min_r2:
+        return GroundCheck(False, "ground_plane", mid, bottom, nan, threshold,
+                           f"bottom strip is not planar (R^2 {r2:.2f} < {min_r2:.2f})")
     pred = a * (rm / h) + b
     below_horizon = pred > min_pred
     if not below_horizon.any():
