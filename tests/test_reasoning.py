@@ -388,3 +388,27 @@ def test_benchmark_rows():
     assert step.target_ms == 0.2 and step.baseline == names[0] and step.ratio > 0 and step.stats.n == 200
     d = decide(classify(*benchmarks.scene(20)[:2], 640))
     assert d.reasons
+
+
+_ZONE = st.sampled_from(["left", "center", "right"])
+_TIER = st.sampled_from(["near", "medium", "far", "unknown"])
+_NUM = st.one_of(st.floats(0, 1), st.just(float("nan")))
+
+
+@given(st.lists(st.tuples(_ZONE, _TIER, st.sampled_from(["person", "class_9", "", "car"]), _NUM, _NUM),
+                max_size=8),
+       st.lists(st.tuples(st.sampled_from(["collision", "ground_drop", "other"]),
+                          st.sampled_from(["safe", "caution", "warning"]),
+                          st.one_of(st.none(), st.integers(-3, 10)),
+                          st.one_of(st.none(), st.floats(allow_nan=True, allow_infinity=True))), max_size=3),
+       st.dictionaries(st.sampled_from(["forward_path", "grid_direction", "other"]),
+                       st.tuples(st.sampled_from(list(Action)), st.sampled_from(list(Severity))), max_size=3),
+       st.booleans())
+def test_decide_never_raises(items, warns, props, hazard):
+    scene = objs(*items)
+    warnings = [HazardWarning(k, lvl, object_index=i, distance_m=d) for k, lvl, i, d in warns]
+    proposals = {k: Decision(a, "", severity=s) for k, (a, s) in props.items()}
+    d = decide(scene, ground=HAZ if hazard else NOHAZ, warnings=warnings, proposals=proposals)
+    assert isinstance(d, Decision) and d.message and d.reasons and d.rule
+    if hazard:
+        assert d.action is Action.STOP and d.rule == "ground_hazard"

@@ -132,7 +132,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
     fired: list[Decision] = []  # every rule that fires, in priority order
 
     def noun_of(i: int | None) -> str:
-        return say.fallback if i is None or i >= len(objects) else say.noun(objects.class_name[i])
+        return say.fallback if i is None or not 0 <= i < len(objects) else say.noun(objects.class_name[i])
 
     # 1. ground hazard
     drops = [w for w in warnings if w.kind == "ground_drop" and w.level is not WarningLevel.SAFE]
