@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from clearway.reasoning import ground_plane_check, metric_to_nearness, seed_ground_check
+
 from conftest import shared_path
 
 
