@@ -31,7 +31,7 @@ from clearway.pipeline import Pipeline
 from clearway.types import Frame, FrameResult
 from clearway.web import render
 from clearway.web.controls import SPEECH_BACKENDS, TARGET_WIDTHS, WebSettings, settings_to_config
-from clearway.web.speech import BrowserSpeech
+from clearway.web.speech import BrowserSpeech, browser_speech
 
 IMAGE_TYPES = ["jpg", "jpeg", "png", "bmp", "webp"]
 VIDEO_TYPES = ["mp4", "avi", "mov", "mkv", "webm"]
@@ -256,7 +256,7 @@ def main() -> None:
         st.error(str(exc))
         return
     config_json = json.dumps(config.to_dict(), sort_keys=True)
-    speech = BrowserSpeech(config.speech.backend, config.speech.repeat_delay_s, key="browser_speech")
+    speech = browser_speech(config.speech.backend, config.speech.repeat_delay_s)
     if speech.unavailable:
         st.sidebar.caption(f"Speech: {speech.unavailable}")
     mode = st.radio("Mode", ["Live camera", "Upload"], horizontal=True, key="mode")
