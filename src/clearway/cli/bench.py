@@ -29,8 +29,11 @@ from .common import handle_errors
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="write the results as JSON")
 @click.option("--markdown", "md_out", type=click.Path(dir_okay=False), default=None,
               help="write the results as Markdown")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
+              help="write a Markdown report with a timing-breakdown plot into this folder")
 @handle_errors
-def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick, micro, json_out, md_out) -> None:
+def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick, micro, json_out, md_out,
+            report_dir) -> None:
     """Benchmark presets/configs stage by stage (latency, FPS, memory, model facts)."""
     from ..bench import micro as micro_mod
     from ..bench import pipeline_bench as pb
@@ -74,6 +77,10 @@ def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick
             text += "\n## Micro-benchmarks\n\n" + pb._md(micro_mod.HEADER, micro_mod.rows(micro_result)) + "\n"
         Path(md_out).parent.mkdir(parents=True, exist_ok=True)
         Path(md_out).write_text(text, encoding="utf-8")
+    if report_dir and results:
+        from ..eval.report import write_report
+
+        click.echo(f"report: {write_report(report_dir, bench=results, title='clearway bench', machine=machine)}")
     for label, msg, _ in failures:
         click.echo(f"clearway: bench {label}: {msg}", err=True)
     if failures:

@@ -1,7 +1,108 @@
-"""``clearway eval``: placeholder until issue #9 lands."""
+"""``clearway eval``: score grids, navigation decisions, depth, detection and stereo against GT."""
 
 from __future__ import annotations
 
-from .common import not_built
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
-command = not_built("eval", 9, "Evaluate grids, navigation, depth, detection and stereo against ground truth.")
+import click
+
+from ..errors import InputError
+from .common import config_options, handle_errors, load_cli_config
+
+
+def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]:
+    """Frames for grid/navigation runs: a video/folder (``--source``, index = position) or the labels' images."""
+    from ..bench.pipeline_bench import _prepare
+    from ..types import Frame
+
+    if source is not None:
+        import cv2
+
+        path = Path(source)
+        if path.is_dir():
+            files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"))
+            for i, p in enumerate(files):
+                img = cv2.imread(str(p))
+                if img is None:
+                    raise InputError(f"cannot decode {p}")
+                yield Frame(_prepare(img, config), index=i, timestamp=i / 30.0, source=str(p))
+            return
+        cap = cv2.VideoCapture(str(path))
+        if not cap.isOpened():
+            raise InputError(f"cannot open video {path}")
+        fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+        i = 0
+        try:
+            while True:
+                ok, img = cap.read()
+                if not ok:
+                    break
+                yield Frame(_prepare(img, config), index=i, timestamp=i / fps, source=str(path))
+                i += 1
+        finally:
+            cap.release()
+        return
+    from ..eval.labels import read_image
+
+    if not all(lab.image is not None for lab in labels):
+        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
+    for lab in labels:
+        yield Frame(_prepare(read_image(lab.image), config), index=lab.frame, timestamp=lab.frame / 30.0,
+                    source=str(lab.image))
+
+
+@click.command(name="eval")
+@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene"]))
+@click.argument("data", type=click.Path())
+@click.option("--model", default=None, help="model name or path (depth, detection)")
+@click.option("--predictions", type=click.Path(dir_okay=False), default=None,
+              help="grid/navigation: JSONL frame records written by 'clearway run' (instead of running the pipeline)")
+@click.option("--source", type=click.Path(), default=None,
+              help="grid/navigation: video or image folder to run the pipeline on (frame index = position)")
+@click.option("--conf", type=click.FloatRange(0, 1), default=0.25, show_default=True,
+              help="detection: confidence threshold for precision / recall / F1")
+@click.option("--limit", type=click.IntRange(min=1), default=None, help="evaluate at most this many images/pairs")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
+              help="write a Markdown report with plots into this folder")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="write the metrics as JSON")
+@click.option("--progress/--no-progress", default=True, help="show progress bars")
+@config_options
+@handle_errors
+def command(kind, data, model, predictions, source, conf, limit, report_dir, json_out, progress,
+            config_path, preset, overrides) -> None:
+    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
+    from ..eval import labels as L
+    from ..eval import report as R
+    from ..eval import runners
+
+    config = load_cli_config(config_path, preset, overrides)
+    if kind in ("grid", "navigation"):
+        labels = L.read_navigation_labels(data)
+        if predictions is not None:
+            results = runners.read_results_jsonl(predictions)
+        else:
+            results = runners.run_pipeline(config, _frames(labels, source, config), progress)
+        fn = runners.eval_grid if kind == "grid" else runners.eval_navigation
+        evals = [fn(labels, results, str(data))]
+    elif kind == "depth":
+        evals = [runners.eval_depth(data, model or (config.depth.model if config.depth.model else None),
+                                    limit, progress)]
+    elif kind == "detection":
+        evals = [runners.eval_detection(data, model or config.detector.model, conf, limit=limit, progress=progress)]
+    elif kind == "stereo":
+        evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress)]
+    else:
+        evals = runners.eval_scene(data, config, progress)
+    for r in evals:
+        click.echo(R.section(r))
+    if json_out:
+        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_out).write_text(json.dumps([r.to_dict() for r in evals], indent=2, default=str), encoding="utf-8")
+    if report_dir:
+        from ..bench.pipeline_bench import machine_description
+
+        path = R.write_report(report_dir, evals, title=f"clearway eval {kind}", machine=machine_description())
+        click.echo(f"report: {path}")

@@ -1,0 +1,241 @@
+"""Markdown reports with matplotlib plots for ``clearway eval`` (and ``clearway bench``).
+
+``write_report(out_dir, evals=..., bench=...)`` writes ``report.md``, ``results.json`` and one PNG
+per plot: timing breakdown bars (bench), the raw / smoothed / GT visibility timeline of seed 000
+Fig. 4 (grid), FSR/FUR per scenario (navigation), a GT-vs-predicted depth scatter (depth) and
+distance error vs range (stereo). matplotlib is imported lazily (extra ``eval``), headless (Agg).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import OutputError, require
+from .runners import EvalResult
+
+
+def _plt() -> Any:
+    mpl = require("matplotlib", "eval", "report plots")
+    mpl.use("Agg")
+    return require("matplotlib.pyplot", "eval", "report plots")
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def plot_timing_breakdown(bench: Sequence[Any], path: Path) -> Path:
+    """Stacked bars of the top-level stage medians (ms) per config, sub-steps as a second bar."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.9 * len(bench)))
+    labels = [r.label for r in bench]
+    stages = []
+    for r in bench:
+        for k in r.stages:
+            if "." not in k and k != "total" and k not in stages:
+                stages.append(k)
+    left = np.zeros(len(bench))
+    cmap = plt.get_cmap("tab10")
+    for i, st in enumerate(stages):
+        vals = np.array([r.stages[st].median if st in r.stages else 0.0 for r in bench])
+        ax.barh(labels, vals, left=left, color=cmap(i % 10), label=st)
+        left += vals
+    totals = [r.latency.median for r in bench]
+    for y, t in enumerate(totals):
+        if not math.isnan(t):
+            ax.text(left[y], y, f"  total {t:.2f} ms", va="center", fontsize=8)
+    ax.set_xlabel("median time per frame (ms)")
+    ax.set_title("Timing breakdown per stage")
+    ax.legend(fontsize=8, loc="lower right")
+    return _save(fig, path)
+
+
+def plot_timeline(series: dict[str, Any], path: Path) -> Path:
+    """Seed 000 Fig. 4: per-frame obstacle visibility, raw and smoothed against ground truth."""
+    plt = _plt()
+    frames = np.asarray(series["frames"])
+    gt = np.asarray(series["gt"], float)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 4), sharex=True)
+    for ax, key, title in ((axes[0], "raw", "(a) raw"), (axes[1], "smoothed", "(b) smoothed")):
+        pred = np.asarray(series[key], float)
+        acc = float((pred == gt).mean()) if gt.size else math.nan
+        ax.step(frames, gt + 0.04, where="post", color="black", lw=1.5, label="real visibility (GT)")
+        ax.step(frames, pred - 0.04, where="post", color="tab:red" if key == "raw" else "tab:blue", lw=1.2,
+                label=f"{key} detection")
+        ax.set_yticks([0, 1], ["absent", "visible"])
+        ax.set_ylim(-0.3, 1.3)
+        ax.set_title(f"{title} vs real visibility: accuracy {100 * acc:.2f} %", fontsize=10)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[1].set_xlabel("frame")
+    return _save(fig, path)
+
+
+def plot_scenarios(series: dict[str, Any], path: Path) -> Path:
+    """False-safe and false-unsafe rates (%) per scenario (seed 003 Fig. III)."""
+    plt = _plt()
+    sc = series["scenarios"]
+    names = list(sc)
+    fsr = [100 * (sc[n]["false_safe_rate"] or 0.0) for n in names]
+    fur = [100 * (sc[n]["false_unsafe_rate"] or 0.0) for n in names]
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(names)), 3.5))
+    ax.bar(x - 0.2, fsr, 0.4, label="false-safe rate FP/(FP+TN)", color="tab:red")
+    ax.bar(x + 0.2, fur, 0.4, label="false-unsafe rate FN/(FN+TP)", color="tab:orange")
+    ax.set_xticks(x, names)
+    ax.set_ylabel("%")
+    ax.set_title("Safety errors per scenario")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_depth_scatter(series: dict[str, Any], path: Path) -> Path:
+    """Predicted vs GT metric depth (a subsample of pixels), with the y = x line."""
+    plt = _plt()
+    gt, pred = np.asarray(series["gt"]), np.asarray(series["pred"])
+    fig, ax = plt.subplots(figsize=(4.5, 4.5))
+    ax.scatter(gt, pred, s=2, alpha=0.3)
+    hi = float(max(gt.max(initial=1), pred.max(initial=1)))
+    ax.plot([0, hi], [0, hi], "k--", lw=1)
+    ax.set_xlabel("ground-truth depth (m)")
+    ax.set_ylabel("predicted depth (m)")
+    ax.set_title("Depth: predicted vs ground truth")
+    return _save(fig, path)
+
+
+def plot_range_errors(series: dict[str, Any], path: Path) -> Path:
+    """Distance MAE and RMSE (m) per GT range bin."""
+    plt = _plt()
+    rows = series["ranges"]
+    labels = [f"{r['range_m'][0]:g}-{r['range_m'][1]:g}" for r in rows]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(rows)), 3.5))
+    ax.bar(x - 0.2, [r["mae"] for r in rows], 0.4, label="MAE")
+    ax.bar(x + 0.2, [r["rmse"] for r in rows], 0.4, label="RMSE")
+    ax.set_xticks(x, labels)
+    ax.set_xlabel("ground-truth distance (m)")
+    ax.set_ylabel("error (m)")
+    ax.set_title("Distance error vs range")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _fmt(v: Any, pct: bool = False) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{100 * v:.2f} %" if pct else f"{v:.4g}"
+    return str(v)
+
+
+def _md(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(out)
+
+
+def section(result: EvalResult) -> str:
+    """The Markdown tables of one eval result."""
+    m = result.metrics
+    lines = [f"## {result.kind}: `{result.data}`", ""]
+    if result.kind == "grid":
+        keys = (("per frame, raw", "frame_raw"), ("per frame, smoothed", "frame_smoothed"),
+                ("per cell, raw", "cell_raw"), ("per cell, smoothed", "cell_smoothed"))
+        rows = [[name, _fmt(m[key]["accuracy"], True), _fmt(m[key]["precision"], True),
+                 _fmt(m[key]["recall"], True), m[key]["n"]] for name, key in keys if key in m]
+        lines.append(_md(["grid", "accuracy", "precision", "recall", "samples"], rows))
+    elif result.kind == "navigation":
+        sc = {"overall": m["overall"], **m.get("scenarios", {})}
+        rows = [[n, s["n"], _fmt(s["accuracy"], True), _fmt(s["false_safe_rate"], True),
+                 _fmt(s["false_unsafe_rate"], True), _fmt(s["direction_accuracy"], True)] for n, s in sc.items()]
+        lines.append(_md(["scenario", "frames", "accuracy", "FSR", "FUR", "direction acc."], rows))
+        lines.append("\nPositive class = safe. FSR = FP/(FP+TN), FUR = FN/(FN+TP) (seed 003 eq. 4.1-4.3).")
+    elif result.kind == "depth":
+        lines.append(_md(["image", "GT pixels", "AbsRel", "RMSE (m)", "delta1", "Spearman"],
+                         [[i["name"], i["gt_pixels"], _fmt(i.get("abs_rel")), _fmt(i.get("rmse")),
+                           _fmt(i.get("delta1")), _fmt(i.get("spearman"))] for i in result.items]
+                         + [["**mean**", "", _fmt(m["abs_rel"]), _fmt(m["rmse"]), _fmt(m["delta1"]),
+                             _fmt(m["spearman"])]]))
+    elif result.kind == "detection":
+        lines.append(_md(["images", "GT boxes", "mAP@0.5", "mAP@0.5:0.95", f"P@{m['conf']}", f"R@{m['conf']}",
+                          f"F1@{m['conf']}"],
+                         [[m["images"], m["gt_boxes"], _fmt(m["map50"]), _fmt(m["map50_95"]), _fmt(m["precision"]),
+                           _fmt(m["recall"]), _fmt(m["f1"])]]))
+        if m.get("per_class"):
+            lines.append("")
+            lines.append(_md(["class", "AP@0.5", "AP@0.5:0.95"],
+                             [[k, _fmt(v["ap50"]), _fmt(v["ap50_95"])] for k, v in m["per_class"].items()]))
+    elif result.kind == "stereo":
+        bads = [k for k in m if k.startswith("bad")]
+        lines.append(_md(["pair", "EPE (px)", *bads, "coverage", "dist. MAE (m)", "dist. RMSE (m)"],
+                         [[i["name"], _fmt(i.get("epe")), *[_fmt(i.get(b), True) for b in bads],
+                           _fmt(i.get("coverage"), True), _fmt(i.get("distance_mae_m")),
+                           _fmt(i.get("distance_rmse_m"))] for i in result.items]))
+        if m.get("distance_by_range"):
+            lines.append("")
+            lines.append(_md(["range (m)", "pixels", "MAE (m)", "RMSE (m)"],
+                             [[f"{r['range_m'][0]:g}-{r['range_m'][1]:g}", r["n"], _fmt(r["mae"]), _fmt(r["rmse"])]
+                              for r in m["distance_by_range"]]))
+    else:
+        lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
+    if result.notes:
+        lines += ["", *[f"- {n}" for n in result.notes]]
+    return "\n".join(lines) + "\n"
+
+
+def _plot_for(result: EvalResult, out_dir: Path, idx: int) -> Path | None:
+    s = result.series
+    name = f"{idx:02d}_{result.kind}"
+    if result.kind == "grid" and s.get("frames"):
+        return plot_timeline(s, out_dir / f"{name}_timeline.png")
+    if result.kind == "navigation" and s.get("scenarios"):
+        return plot_scenarios(s, out_dir / f"{name}_fsr_fur.png")
+    if result.kind == "depth" and np.asarray(s.get("gt", ())).size:
+        return plot_depth_scatter(s, out_dir / f"{name}_scatter.png")
+    if result.kind == "stereo" and s.get("ranges"):
+        return plot_range_errors(s, out_dir / f"{name}_range.png")
+    return None
+
+
+def write_report(out_dir: str | Path, evals: Sequence[EvalResult] = (), bench: Sequence[Any] = (),
+                 title: str = "clearway evaluation", machine: dict[str, Any] | None = None) -> Path:
+    """Write ``report.md`` (+ ``results.json`` and PNG plots) into ``out_dir``; returns the report path."""
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create report folder {out_dir}: {exc}") from None
+    parts = [f"# {title}", ""]
+    if machine:
+        parts += ["Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()), ""]
+    data: dict[str, Any] = {"evals": [r.to_dict() for r in evals]}
+    if bench:
+        from ..bench import pipeline_bench as pb
+
+        img = plot_timing_breakdown(bench, out_dir / "bench_timing.png")
+        md = pb.to_markdown(bench, machine or pb.machine_description())
+        parts += [md.split("\n", 2)[2], f"![timing breakdown]({img.name})", ""]
+        data["bench"] = pb.to_json(bench, machine)
+    for i, r in enumerate(evals):
+        parts.append(section(r))
+        img = _plot_for(r, out_dir, i)
+        if img is not None:
+            parts += [f"![{r.kind}]({img.name})", ""]
+    (out_dir / "results.json").write_text(json.dumps(data, indent=2, default=str), encoding="utf-8")
+    report = out_dir / "report.md"
+    report.write_text("\n".join(parts), encoding="utf-8")
+    return report
