@@ -154,6 +154,7 @@ def test_range_errors_by_hand():
     rows = runners.range_errors(np.array([1.0, 3.0, 12.0]), np.array([1.5, 2.0, 10.0]), (0, 2, 5, 20))
     assert [r["n"] for r in rows] == [1, 1, 1]
     assert rows[2]["mae"] == pytest.approx(2.0) and rows[0]["rmse"] == pytest.approx(0.5)
+    assert rows[1]["median_ae"] == pytest.approx(1.0)
 
 
 # --------------------------------------------------------------------------- grid / navigation

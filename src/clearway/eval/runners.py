@@ -451,8 +451,9 @@ RANGE_EDGES_M = (0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 100.0)
 
 def range_errors(pred_m: np.ndarray, gt_m: np.ndarray, edges: Sequence[float] = RANGE_EDGES_M
                  ) -> list[dict[str, Any]]:
-    """Distance MAE / RMSE (m) per GT range bin ``[edges[i], edges[i+1])`` (seed 004 Table 4 bins
-    0-30 / 30-60 m are a coarser choice of ``edges``); empty bins are left out."""
+    """Distance MAE / RMSE / median absolute error (m) per GT range bin ``[edges[i], edges[i+1])``.
+
+    Seed 004 Table 4's bins 0-30 / 30-60 m are a coarser choice of ``edges``; empty bins are left out."""
     out = []
     err = pred_m - gt_m
     for lo, hi in itertools.pairwise(edges):
@@ -460,7 +461,7 @@ def range_errors(pred_m: np.ndarray, gt_m: np.ndarray, edges: Sequence[float] = 
         if m.any():
             e = err[m]
             out.append({"range_m": [lo, hi], "n": int(m.sum()), "mae": float(np.mean(np.abs(e))),
-                        "rmse": float(np.sqrt(np.mean(e**2)))})
+                        "rmse": float(np.sqrt(np.mean(e**2))), "median_ae": float(np.median(np.abs(e)))})
     return out
 
 
