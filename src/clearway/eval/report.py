@@ -37,28 +37,40 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def plot_timing_breakdown(bench: Sequence[Any], path: Path) -> Path:
-    """Stacked bars of the top-level stage medians (ms) per config, sub-steps as a second bar."""
+    """Stacked bars of stage medians (ms) per config; a stage with sub-steps (``detector.inference``, ...)
+    is split into them plus the rest of the stage."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.9 * len(bench)))
+    fig, ax = plt.subplots(figsize=(9, 1.4 + 0.9 * len(bench)))
     labels = [r.label for r in bench]
-    stages = []
+    segments: list[str] = []
     for r in bench:
-        for k in r.stages:
-            if "." not in k and k != "total" and k not in stages:
-                stages.append(k)
+        tops = [k for k in r.stages if "." not in k and k != "total"]
+        for t in tops:
+            subs = [k for k in r.stages if k.startswith(t + ".")]
+            for k in [*subs, f"{t} (rest)" if subs else t]:
+                if k not in segments:
+                    segments.append(k)
+
+    def value(r: Any, seg: str) -> float:
+        if seg.endswith(" (rest)"):
+            top = seg[: -len(" (rest)")]
+            subs = sum(s.median for k, s in r.stages.items() if k.startswith(top + "."))
+            return max(0.0, r.stages[top].median - subs) if top in r.stages else 0.0
+        return r.stages[seg].median if seg in r.stages else 0.0
+
     left = np.zeros(len(bench))
-    cmap = plt.get_cmap("tab10")
-    for i, st in enumerate(stages):
-        vals = np.array([r.stages[st].median if st in r.stages else 0.0 for r in bench])
-        ax.barh(labels, vals, left=left, color=cmap(i % 10), label=st)
+    cmap = plt.get_cmap("tab20")
+    for i, seg in enumerate(segments):
+        vals = np.array([value(r, seg) for r in bench])
+        ax.barh(labels, vals, left=left, color=cmap(i % 20), label=seg)
         left += vals
-    totals = [r.latency.median for r in bench]
-    for y, t in enumerate(totals):
-        if not math.isnan(t):
-            ax.text(left[y], y, f"  total {t:.2f} ms", va="center", fontsize=8)
+    for y, r in enumerate(bench):
+        if not math.isnan(r.latency.median):
+            ax.text(left[y], y, f" total {r.latency.median:.2f} ms", va="center", fontsize=8)
+    ax.set_xlim(0, float(left.max(initial=1e-3)) * 1.3)
     ax.set_xlabel("median time per frame (ms)")
     ax.set_title("Timing breakdown per stage")
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     return _save(fig, path)
 
 
