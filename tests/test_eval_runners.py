@@ -324,3 +324,26 @@ def test_eval_synthetic_scene(tmp_path):
     folder = write(tmp_path / "scene")
     results = runners.eval_scene(folder, load_config(write_config(tmp_path / "s.toml")), progress=False)
     assert results[-1].kind == "navigation" and results[-1].metrics["overall"]["n"] > 0
+
+
+def test_eval_stereo_per_object_distance():
+    data = shared_path("data", "stereo", "middlebury2014_Q")
+    samples = iter(L.read_stereo_dataset(data))
+
+    def exact(left, right, params):
+        s = next(samples)
+        g = s.gt()
+        return Disparity(np.nan_to_num(g), np.isfinite(g), s.geometry.focal_px, s.geometry.baseline_m,
+                         s.geometry.doffs)
+
+    class TwoBoxes:
+        def detect(self, image):
+            return Detections([[100, 100, 200, 200], [400, 200, 500, 300]], [0.9, 0.8], [0, 0], {0: "thing"})
+
+    r = runners.eval_stereo(data, None, exact, limit=1, progress=False, detector=TwoBoxes())
+    assert r.metrics["objects"] == 2 and r.items[0]["objects"] == 2
+    # exact disparity -> exact object distances
+    assert all(abs(o["error_m"]) < 1e-4 for o in r.series["objects"])
+    assert r.metrics["object_distance_by_range"][0]["mae"] < 1e-4
+    assert 1.5 < r.series["objects"][0]["gt_m"] < 3.0  # Adirondack depth range 1.57-2.92 m
+    assert "Per-object distance (2 objects)" in R.section(r)

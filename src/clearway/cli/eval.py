@@ -57,7 +57,8 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 @click.command(name="eval")
 @click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene"]))
 @click.argument("data", type=click.Path())
-@click.option("--model", default=None, help="model name or path (depth, detection)")
+@click.option("--model", default=None,
+              help="model name or path (depth, detection; stereo: detector for per-object distances)")
 @click.option("--predictions", type=click.Path(dir_okay=False), default=None,
               help="grid/navigation: JSONL frame records written by 'clearway run' (instead of running the pipeline)")
 @click.option("--source", type=click.Path(), default=None,
@@ -93,7 +94,7 @@ def command(kind, data, model, predictions, source, conf, limit, report_dir, jso
     elif kind == "detection":
         evals = [runners.eval_detection(data, model or config.detector.model, conf, limit=limit, progress=progress)]
     elif kind == "stereo":
-        evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress)]
+        evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model)]
     else:
         evals = runners.eval_scene(data, config, progress)
     for r in evals:

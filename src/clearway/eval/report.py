@@ -202,6 +202,11 @@ def section(result: EvalResult) -> str:
             lines.append(_md(["range (m)", "pixels", "MAE (m)", "RMSE (m)", "median abs. error (m)"],
                              [[f"{r['range_m'][0]:g}-{r['range_m'][1]:g}", r["n"], _fmt(r["mae"]), _fmt(r["rmse"]),
                                _fmt(r.get("median_ae"))] for r in m["distance_by_range"]]))
+        if m.get("object_distance_by_range"):
+            lines += ["", f"Per-object distance ({m['objects']} objects):", ""]
+            lines.append(_md(["range (m)", "objects", "MAE (m)", "RMSE (m)"],
+                             [[f"{r['range_m'][0]:g}-{r['range_m'][1]:g}", r["n"], _fmt(r["mae"]), _fmt(r["rmse"])]
+                              for r in m["object_distance_by_range"]]))
     else:
         lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
     if result.notes:

@@ -465,6 +465,44 @@ def range_errors(pred_m: np.ndarray, gt_m: np.ndarray, edges: Sequence[float] = 
     return out
 
 
+def _central_median(depth_m: np.ndarray, box: Sequence[float], shrink: float) -> float:
+    """Median of the finite values in the central ``shrink`` part of a pixel box (NaN if none)."""
+    x1, y1, x2, y2 = (float(v) for v in box)
+    cx, cy, hw, hh = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) * shrink / 2, (y2 - y1) * shrink / 2
+    h, w = depth_m.shape
+    r1, r2 = max(0, int(cy - hh)), min(h, math.ceil(cy + hh))
+    c1, c2 = max(0, int(cx - hw)), min(w, math.ceil(cx + hw))
+    patch = depth_m[r1:r2, c1:c2]
+    patch = patch[np.isfinite(patch)]
+    return float(np.median(patch)) if patch.size else math.nan
+
+
+def _object_distances(detections: Any, disparity: Any, shrink: float = 0.5) -> np.ndarray:
+    """Private fallback of ``clearway.stereo.object_distances``: median metric depth in the box centre."""
+    z = disparity.depth_m()
+    return np.array([_central_median(z, b, shrink) for b in detections.xyxy], np.float32)
+
+
+def object_distance_errors(detections: Any, disparity: Any, gt_depth_m: np.ndarray, shrink: float = 0.5
+                           ) -> list[dict[str, Any]]:
+    """Per-object predicted vs GT distance (m): prediction from ``clearway.stereo.object_distances``
+    (fallback: median stereo depth in the box centre), GT = median GT depth in the same central part
+    (the DATA.md rule for LiDAR). Objects without GT or prediction are left out."""
+    try:
+        from ..stereo import object_distances  # stereo helper
+    except ImportError:
+        object_distances = _object_distances
+    pred = np.asarray(object_distances(detections, disparity, shrink=shrink), np.float64)
+    names = detections.class_name
+    out = []
+    for i, box in enumerate(detections.xyxy):
+        g = _central_median(gt_depth_m, box, shrink)
+        if math.isfinite(g) and math.isfinite(pred[i]):
+            out.append({"class": str(names[i]), "xyxy": [round(float(v), 1) for v in box], "gt_m": g,
+                        "pred_m": float(pred[i]), "error_m": float(pred[i] - g)})
+    return out
+
+
 def _disparity_fn(fn: Callable[..., Any] | None) -> Callable[..., Any]:
     if fn is not None:
         return fn
@@ -475,21 +513,24 @@ def _disparity_fn(fn: Callable[..., Any] | None) -> Callable[..., Any]:
 
 def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[..., Any] | None = None,
                 bad_thresholds: Sequence[float] = (1.0, 2.0, 3.0), limit: int | None = None,
-                progress: bool = True, nonoccluded: bool = True) -> EvalResult:
+                progress: bool = True, nonoccluded: bool = True, detector: Any = None,
+                shrink: float = 0.5) -> EvalResult:
     """EPE, bad-N and coverage of a disparity method against GT, and metric distance MAE/RMSE by range.
 
     ``disparity_fn(left, right, params) -> Disparity`` (default ``clearway.stereo.compute_disparity``
     with ``params`` = the ``[stereo]`` config section). Errors are over pixels that have GT *and* a
     valid prediction; coverage is the share of GT pixels with a valid prediction. Middlebury's
-    non-occluded mask is applied when ``nonoccluded``.
+    non-occluded mask is applied when ``nonoccluded``. With a ``detector`` (or a model name), the
+    per-object distance error by range is scored too (:func:`object_distance_errors`).
     """
     fn = _disparity_fn(disparity_fn)
+    det = _detector(detector, {}) if detector is not None else None
     samples = L.read_stereo_dataset(data)
     if limit:
         samples = samples[:limit]
     f_epe = _metric("clearway.metrics.stereo", "epe", _epe)
     f_bad = _metric("clearway.metrics.stereo", "bad_n", _bad_n)
-    items, all_pred_m, all_gt_m = [], [], []
+    items, all_pred_m, all_gt_m, objects = [], [], [], []
     for s in _progress(samples, "stereo", len(samples), progress):
         left, right = L.read_image(s.left), L.read_image(s.right)
         disp = fn(left, right, params)
@@ -515,6 +556,16 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
             row["distance_rmse_m"] = float(np.sqrt(np.mean((pred_m - gt_m) ** 2)))
             all_pred_m.append(pred_m)
             all_gt_m.append(gt_m)
+        if det is not None and s.geometry is not None:
+            geo = s.geometry
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gt_m = np.where(np.isfinite(gt) & (gt + geo.doffs > 0), geo.focal_px * geo.baseline_m
+                                / (gt + geo.doffs), np.nan)
+            objs = object_distance_errors(det.detect(left), disp, gt_m, shrink)
+            for o in objs:
+                o["pair"] = s.name
+            objects.extend(objs)
+            row["objects"] = len(objs)
         if s.note:
             row["note"] = s.note
         items.append(row)
@@ -524,9 +575,15 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
         metrics[k] = float(np.mean(vals)) if vals else None
     ranges = range_errors(np.concatenate(all_pred_m), np.concatenate(all_gt_m)) if all_pred_m else []
     metrics["distance_by_range"] = ranges
+    if det is not None:
+        metrics["objects"] = len(objects)
+        metrics["object_distance_by_range"] = (range_errors(np.array([o["pred_m"] for o in objects]),
+                                                            np.array([o["gt_m"] for o in objects]),
+                                                            (0.0, 10.0, 20.0, 30.0, 60.0, 100.0))
+                                               if objects else [])
     notes = ["EPE / bad-N over pixels with GT and a valid prediction; coverage = valid share of GT pixels",
              "means over pairs; distance by range pools the pixels of every pair with a calibration"]
-    return EvalResult("stereo", str(data), metrics, items, {"ranges": ranges}, notes)
+    return EvalResult("stereo", str(data), metrics, items, {"ranges": ranges, "objects": objects}, notes)
 
 
 # --------------------------------------------------------------------------- synthetic scenes
