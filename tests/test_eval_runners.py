@@ -347,3 +347,12 @@ def test_eval_stereo_per_object_distance():
     assert r.metrics["object_distance_by_range"][0]["mae"] < 1e-4
     assert 1.5 < r.series["objects"][0]["gt_m"] < 3.0  # Adirondack depth range 1.57-2.92 m
     assert "Per-object distance (2 objects)" in R.section(r)
+
+
+def test_cli_eval_names_missing_concepts(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("clearway.stereo") is not None:
+        pytest.skip("clearway.stereo is built")
+    res = CliRunner().invoke(cli, ["eval", "stereo", str(shared_path("data", "stereo", "middlebury2003"))])
+    assert res.exit_code == 3 and "clearway.stereo is not built yet" in res.output

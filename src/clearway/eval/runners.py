@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, require
+from ..errors import InputError, NotBuiltError, require
 from ..metrics import grid as grid_metrics
 from ..metrics import navigation as nav_metrics
 from ..types import FrameResult
@@ -68,6 +68,22 @@ def _progress(it: Iterable[Any], desc: str, total: int | None = None, enabled: b
     from tqdm import tqdm
 
     return tqdm(it, desc=desc, total=total, unit="item", leave=False)
+
+
+def _concept(module: str, attr: str) -> Any:
+    """``module.attr`` of another concept, or :class:`NotBuiltError` naming it when it is absent."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and module.startswith(exc.name):
+            raise NotBuiltError(f"{module} is not built yet (needed for {attr})") from None
+        raise
+    fn = getattr(mod, attr, None)
+    if fn is None:
+        raise NotBuiltError(f"{module}.{attr} is not built yet")
+    return fn
 
 
 # --------------------------------------------------------------------------- predictions
@@ -242,9 +258,7 @@ def _depth_estimator(model: Any, options: Mapping[str, Any]) -> Any:
         raise InputError("depth evaluation needs --model (a depth model name or path)")
     if hasattr(model, "estimate"):
         return model
-    from ..depth import load_depth_estimator  # depth helper
-
-    return load_depth_estimator(model, **options)
+    return _concept("clearway.depth", "load_depth_estimator")(model, **options)
 
 
 def eval_depth(data: str | Path, model: Any = None, limit: int | None = None, progress: bool = True,
@@ -403,9 +417,7 @@ def _detector(model: Any, options: Mapping[str, Any]) -> Any:
         raise InputError("detection evaluation needs --model (a detector name or path)")
     if hasattr(model, "detect"):
         return model
-    from ..detect import load_detector  # detect helper
-
-    return load_detector(model, **options)
+    return _concept("clearway.detect", "load_detector")(model, **options)
 
 
 def eval_detection(data: str | Path, model: Any = None, conf: float = 0.25, min_conf: float = 0.001,
@@ -489,8 +501,8 @@ def object_distance_errors(detections: Any, disparity: Any, gt_depth_m: np.ndarr
     (fallback: median stereo depth in the box centre), GT = median GT depth in the same central part
     (the DATA.md rule for LiDAR). Objects without GT or prediction are left out."""
     try:
-        from ..stereo import object_distances  # stereo helper
-    except ImportError:
+        object_distances = _concept("clearway.stereo", "object_distances")
+    except NotBuiltError:
         object_distances = _object_distances
     pred = np.asarray(object_distances(detections, disparity, shrink=shrink), np.float64)
     names = detections.class_name
@@ -506,9 +518,7 @@ def object_distance_errors(detections: Any, disparity: Any, gt_depth_m: np.ndarr
 def _disparity_fn(fn: Callable[..., Any] | None) -> Callable[..., Any]:
     if fn is not None:
         return fn
-    from ..stereo import compute_disparity  # stereo helper
-
-    return compute_disparity
+    return _concept("clearway.stereo", "compute_disparity")
 
 
 def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[..., Any] | None = None,
@@ -592,10 +602,8 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
 def eval_scene(folder: str | Path, config: Any, progress: bool = True) -> list[EvalResult]:
     """Run the pipeline over a synthetic scene folder (``clearway.synthetic.read_scene``) and score
     its grids and decisions against the scene's navigation labels."""
-    from ..synthetic import read_scene  # synthetic helper
-
     folder = Path(folder)
-    scene = read_scene(folder)
+    scene = _concept("clearway.synthetic", "read_scene")(folder)
     frames = scene.frames() if callable(getattr(scene, "frames", None)) else scene.frames
     labels = getattr(scene, "labels", None)
     if labels is None or isinstance(labels, (str, Path)):
