@@ -117,17 +117,22 @@ def test_eval_depth_exact_with_stand_in():
     assert r.metrics["rmse"] > 0 and "skipped unregistered depth: nyu_raw/NYU" in r.notes[0]
 
 
-def test_eval_stereo_exact_with_offset_gt():
-    data = shared_path("data", "stereo", "middlebury2014_Q")
+def gt_disparity(data, offset=0.0):
+    """A stand-in disparity method: the dataset's GT (+ offset px), pair by pair in reading order."""
     samples = iter(L.read_stereo_dataset(data))
 
-    def plus_half(left, right, params):
+    def fn(left, right, params):
         s = next(samples)
         g = s.gt()
-        return Disparity(np.nan_to_num(g + 0.5), np.isfinite(g), s.geometry.focal_px, s.geometry.baseline_m,
+        return Disparity(np.nan_to_num(g + offset), np.isfinite(g), s.geometry.focal_px, s.geometry.baseline_m,
                          s.geometry.doffs)
 
-    r = runners.eval_stereo(data, None, plus_half, bad_thresholds=(0.25, 1.0), limit=2, progress=False)
+    return fn
+
+
+def test_eval_stereo_exact_with_offset_gt():
+    data = shared_path("data", "stereo", "middlebury2014_Q")
+    r = runners.eval_stereo(data, None, gt_disparity(data, 0.5), bad_thresholds=(0.25, 1.0), limit=2, progress=False)
     assert r.metrics["epe"] == pytest.approx(0.5, abs=1e-5)
     assert r.metrics["bad0.25"] == 1.0 and r.metrics["bad1"] == 0.0 and r.metrics["coverage"] == 1.0
     # +0.5 px at Z = fB/(d+doffs) is a small metric error, below 5 cm at 1.5-4.6 m
@@ -328,19 +333,12 @@ def test_eval_synthetic_scene(tmp_path):
 
 def test_eval_stereo_per_object_distance():
     data = shared_path("data", "stereo", "middlebury2014_Q")
-    samples = iter(L.read_stereo_dataset(data))
-
-    def exact(left, right, params):
-        s = next(samples)
-        g = s.gt()
-        return Disparity(np.nan_to_num(g), np.isfinite(g), s.geometry.focal_px, s.geometry.baseline_m,
-                         s.geometry.doffs)
 
     class TwoBoxes:
         def detect(self, image):
             return Detections([[100, 100, 200, 200], [400, 200, 500, 300]], [0.9, 0.8], [0, 0], {0: "thing"})
 
-    r = runners.eval_stereo(data, None, exact, limit=1, progress=False, detector=TwoBoxes())
+    r = runners.eval_stereo(data, None, gt_disparity(data), limit=1, progress=False, detector=TwoBoxes())
     assert r.metrics["objects"] == 2 and r.items[0]["objects"] == 2
     # exact disparity -> exact object distances
     assert all(abs(o["error_m"]) < 1e-4 for o in r.series["objects"])
