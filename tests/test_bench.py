@@ -15,6 +15,7 @@ from clearway.cli.main import cli
 from clearway.config import load_config
 from clearway.errors import InputError, SourceError
 from clearway.pipeline import Pipeline
+
 from conftest import REPO, shared_path
 
 

@@ -5,6 +5,7 @@ import pytest
 
 from clearway.errors import InputError
 from clearway.eval import labels as L
+
 from conftest import shared_path
 
 

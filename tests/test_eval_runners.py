@@ -13,6 +13,7 @@ from clearway.eval import labels as L
 from clearway.eval import report as R
 from clearway.eval import runners
 from clearway.types import Action, Decision, DepthMap, Detections, Disparity, Frame, FrameResult, ObstacleGrid
+
 from conftest import shared_path
 
 # --------------------------------------------------------------------------- detection: tiny known case
