@@ -80,8 +80,12 @@ class StereoConfig(_Section):
     """Stereo disparity and metric distance (see ``clearway.stereo``). Defaults are seed 004's tuned SGBM."""
 
     enabled: bool = False
-    calibration: str | None = None
-    rectified: bool = True
+    calibration: str | None = Field(None, description="calibration file (OpenCV YAML/JSON, KITTI, Middlebury)")
+    focal_px: float | None = Field(None, gt=0, description="rectified focal length if no calibration file, px")
+    baseline_m: float | None = Field(None, gt=0, description="stereo baseline if no calibration file, metres")
+    rectified: bool = Field(True, description="frames are already rectified; False = rectify with the calibration")
+    check_rectified: bool = Field(True, description="on the first frame, reject a pair whose rows disagree")
+    max_row_offset_px: float = Field(2.0, gt=0, description="median |dy| of matches above this = not rectified")
     mode: Literal["sgbm", "3way", "hh", "hh4"] = "sgbm"
     min_disparity: int = 0
     num_disparities: int = Field(64, ge=16, multiple_of=16)
@@ -93,10 +97,22 @@ class StereoConfig(_Section):
     speckle_range: int = Field(32, ge=0)
     disp12_max_diff: int = 1
     pre_filter_cap: int = 63
+    grayscale: bool = Field(False, description="match on grey images (P1/P2 defaults then use 1 channel)")
     downscale: float = Field(1.0, gt=0, le=1, description="match at this scale, rescale the disparity")
-    wls: bool = Field(False, description="WLS filtering (needs opencv-contrib)")
+    lr_check: bool = Field(False, description="left-right consistency check (second SGBM pass, flipped)")
+    lr_max_diff: float = Field(1.0, gt=0, description="max |d_left - d_right| in px for the left-right check")
+    wls: bool = Field(False, description="WLS filtering (needs opencv-contrib: cv2.ximgproc)")
+    wls_lambda: float = Field(8000.0, gt=0)
+    wls_sigma: float = Field(1.5, gt=0)
     box_shrink: float = Field(0.5, gt=0, le=1, description="per-object distance from the central part of the box")
-    min_valid_px: int = Field(20, ge=1)
+    min_valid_px: int = Field(20, ge=1, description="fewer valid disparities in the box = unknown distance")
+    obstacles: bool = Field(True, description="compute the stereo obstacle map (pixels above the ground)")
+    ground: Literal["vdisparity", "geometry", "none"] = Field(
+        "vdisparity", description="ground removal: v-disparity fit (falls back to geometry), camera geometry, none")
+    camera_height_m: float | None = Field(None, gt=0, description="camera height above a flat ground, metres")
+    obstacle_min_height_m: float = Field(0.2, ge=0, description="lower points count as ground")
+    obstacle_max_height_m: float = Field(2.5, gt=0, description="higher points (overhead) are ignored")
+    obstacle_range_m: float = Field(20.0, gt=0, description="used when grid.max_range_m is not set")
 
 
 class FusionConfig(_Section):
@@ -148,16 +164,25 @@ class ReasoningConfig(_Section):
 
 
 class CollisionConfig(_Section):
-    """Forward-collision warning (seed 004 §4, openpilot-style defaults)."""
+    """Forward-collision warning (seed 004 §2.3, openpilot-style defaults).
+
+    WARNING when the distance is below ``d_safe = v*t_r + v^2/(2a)`` or the time to collision is
+    below ``ttc_warning_s``; CAUTION below ``caution_factor * d_safe`` or ``ttc_caution_s``.
+    """
 
     enabled: bool = False
-    speed_mps: float = Field(0.0, ge=0)
+    speed_mps: float = Field(0.0, ge=0, description="ego speed when no per-frame 'ego_speed_mps' extra is given")
     reaction_s: float = Field(1.0, ge=0)
     decel_mps2: float = Field(6.0, gt=0)
+    caution_factor: float = Field(1.5, ge=1, description="CAUTION below this multiple of d_safe")
     ttc_warning_s: float = Field(2.5, gt=0)
     ttc_caution_s: float = Field(4.0, gt=0)
-    hold_frames: int = Field(3, ge=1)
-    cooldown_s: float = Field(5.0, ge=0)
+    ttc_window: int = Field(10, ge=3, description="distance samples per track for the TTC slope")
+    ttc_min_samples: int = Field(3, ge=2)
+    hysteresis: float = Field(0.2, ge=0, description="a level is left only when 20% past its threshold")
+    hold_frames: int = Field(3, ge=1, description="frames a level change must persist")
+    cooldown_s: float = Field(5.0, ge=0, description="a WARNING stays latched at least this long")
+    track_timeout_s: float = Field(2.0, gt=0, description="forget a track not seen for this long")
 
 
 class SpeechConfig(_Section):

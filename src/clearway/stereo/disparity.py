@@ -1,0 +1,216 @@
+"""Dense disparity with OpenCV StereoSGBM (seed 004 §3.2 tuned parameters).
+
+Defaults (seed 004): ``blockSize = 5``, ``P1 = 8*3*5^2 = 600``, ``P2 = 32*3*5^2 = 2400``,
+``uniquenessRatio = 10``, ``speckleWindowSize = 100``, ``speckleRange = 32``; everything comes from
+:class:`~clearway.config.StereoConfig`. Output disparity is in **left-image pixels at the input
+resolution** (``x_left - x_right``); pixels SGBM could not match (``minDisparity - 1``), the left
+strip without a full search range, and pixels rejected by the optional left-right check are
+``valid = False`` and never become depth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..config import StereoConfig
+from ..errors import CalibrationError, InputError, MissingExtraError
+from ..types import Disparity
+from .calibration import StereoCalibration
+from .rectify import check_pair
+
+_MODES = {"sgbm": "STEREO_SGBM_MODE_SGBM", "3way": "STEREO_SGBM_MODE_SGBM_3WAY", "hh": "STEREO_SGBM_MODE_HH",
+          "hh4": "STEREO_SGBM_MODE_HH4"}
+
+
+def has_ximgproc() -> bool:
+    """True when OpenCV's contrib module ``cv2.ximgproc`` (WLS filter) is installed."""
+    import cv2
+
+    return hasattr(cv2, "ximgproc")
+
+
+def sgbm_params(config: StereoConfig, channels: int = 3, scale: float = 1.0) -> dict[str, Any]:
+    """Keyword arguments for ``cv2.StereoSGBM_create`` from the config (P1/P2 default to 8/32*cn*bs^2)."""
+    bs = config.block_size
+    nd = config.num_disparities
+    if scale != 1.0:
+        nd = max(16, math.ceil(nd * scale / 16.0) * 16)
+    return {
+        "minDisparity": round(config.min_disparity * scale),
+        "numDisparities": nd,
+        "blockSize": bs,
+        "P1": config.p1 if config.p1 is not None else 8 * channels * bs * bs,
+        "P2": config.p2 if config.p2 is not None else 32 * channels * bs * bs,
+        "disp12MaxDiff": config.disp12_max_diff,
+        "preFilterCap": config.pre_filter_cap,
+        "uniquenessRatio": config.uniqueness_ratio,
+        "speckleWindowSize": config.speckle_window_size,
+        "speckleRange": config.speckle_range,
+    }
+
+
+class StereoMatcher:
+    """SGBM matcher built once from a :class:`StereoConfig`; :meth:`compute` gives a :class:`Disparity`.
+
+    Args:
+        focal_px, baseline_m, doffs: rectified camera geometry stored on the result.
+        config: SGBM and filtering settings (defaults = seed 004).
+    """
+
+    def __init__(self, focal_px: float, baseline_m: float, doffs: float = 0.0, config: StereoConfig | None = None):
+        if not (focal_px > 0):
+            raise CalibrationError(f"focal length must be positive, got {focal_px} px")
+        if not (baseline_m > 0):
+            raise CalibrationError(f"stereo baseline must be positive, got {baseline_m} m")
+        self.focal_px = float(focal_px)
+        self.baseline_m = float(baseline_m)
+        self.doffs = float(doffs)
+        self.config = config or StereoConfig()
+        if self.config.wls and not has_ximgproc():
+            raise MissingExtraError(
+                "stereo.wls needs OpenCV's contrib module (cv2.ximgproc), which is not installed: "
+                "pip install opencv-contrib-python-headless (instead of opencv-python-headless), "
+                "or use stereo.lr_check for a left-right consistency check without contrib")
+        self._matchers: dict[tuple[int, float], Any] = {}
+
+    @classmethod
+    def from_calibration(cls, calib: StereoCalibration, config: StereoConfig | None = None) -> StereoMatcher:
+        if not calib.rectified:
+            raise CalibrationError("the matcher needs the calibration of the RECTIFIED pair "
+                                   "(use Rectifier(calib).rectified_calibration)")
+        return cls(calib.focal_px, calib.baseline_m, calib.doffs, config)
+
+    def _matcher(self, channels: int, scale: float) -> Any:
+        import cv2
+
+        key = (channels, scale)
+        if key not in self._matchers:
+            m = cv2.StereoSGBM_create(**sgbm_params(self.config, channels, scale))
+            m.setMode(getattr(cv2, _MODES[self.config.mode]))
+            self._matchers[key] = m
+        return self._matchers[key]
+
+    def raw(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(disparity_px float32, valid bool)`` at the input resolution, before wrapping in a Disparity."""
+        import cv2
+
+        left, right = check_pair(left, right)
+        cfg = self.config
+        if cfg.grayscale and left.ndim == 3:
+            left = cv2.cvtColor(left, cv2.COLOR_BGR2GRAY)
+            right = cv2.cvtColor(right, cv2.COLOR_BGR2GRAY)
+        h, w = left.shape[:2]
+        s = float(cfg.downscale)
+        if s != 1.0:
+            size = (max(16, round(w * s)), max(8, round(h * s)))
+            left_s = cv2.resize(left, size, interpolation=cv2.INTER_AREA)
+            right_s = cv2.resize(right, size, interpolation=cv2.INTER_AREA)
+            sx = size[0] / w
+        else:
+            left_s, right_s, sx = left, right, 1.0
+        channels = 1 if left_s.ndim == 2 else 3
+        matcher = self._matcher(channels, s)
+        raw = matcher.compute(left_s, right_s)
+        min_d = matcher.getMinDisparity()
+        nd = matcher.getNumDisparities()
+        valid = raw > (min_d - 1) * 16
+        disp = raw.astype(np.float32) / 16.0
+        if cfg.wls:
+            disp, valid = self._wls(matcher, left_s, right_s, raw)
+        elif cfg.lr_check:
+            valid &= self._lr_consistent(matcher, left_s, right_s, disp, cfg.lr_max_diff * sx)
+        # columns without a full search range cannot be matched reliably
+        valid[:, : min_d + nd] = False
+        disp[~valid] = 0.0
+        if sx != 1.0:
+            disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST) / sx
+            valid = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+        return disp, valid
+
+    @staticmethod
+    def _lr_consistent(matcher: Any, left: np.ndarray, right: np.ndarray, disp: np.ndarray,
+                       max_diff: float) -> np.ndarray:
+        """Left-right check without contrib: the right disparity from SGBM on the mirrored pair."""
+        import cv2
+
+        raw_r = matcher.compute(cv2.flip(right, 1), cv2.flip(left, 1))
+        disp_r = cv2.flip(raw_r, 1).astype(np.float32) / 16.0
+        _h, w = disp.shape
+        xs = np.arange(w, dtype=np.float32)[None, :] - disp
+        xr = np.clip(np.round(xs).astype(np.int64), 0, w - 1)
+        dr = np.take_along_axis(disp_r, xr, axis=1)
+        return (xs >= 0) & (np.abs(disp - dr) <= max_diff) & (dr > matcher.getMinDisparity() - 1)
+
+    def _wls(self, matcher: Any, left: np.ndarray, right: np.ndarray, raw: np.ndarray) -> tuple[np.ndarray,
+                                                                                              np.ndarray]:
+        import cv2
+
+        xi = cv2.ximgproc
+        right_matcher = xi.createRightMatcher(matcher)
+        raw_r = right_matcher.compute(right, left)
+        wls = xi.createDisparityWLSFilter(matcher)
+        wls.setLambda(self.config.wls_lambda)
+        wls.setSigmaColor(self.config.wls_sigma)
+        filtered = wls.filter(raw, left, disparity_map_right=raw_r)
+        conf = wls.getConfidenceMap()
+        disp = filtered.astype(np.float32) / 16.0
+        valid = (filtered > (matcher.getMinDisparity() - 1) * 16) & (conf > 0)
+        return disp, valid
+
+    def compute(self, left: np.ndarray, right: np.ndarray, allow_empty: bool = False) -> Disparity:
+        """Disparity of a rectified pair; raises :class:`InputError` when no pixel could be matched."""
+        disp, valid = self.raw(left, right)
+        out = Disparity(disp, valid, self.focal_px, self.baseline_m, self.doffs)
+        if not allow_empty:
+            require_valid(out)
+        return out
+
+
+def require_valid(disparity: Disparity) -> Disparity:
+    """Raise :class:`InputError` when a disparity map has no valid pixel at all."""
+    if not disparity.valid.any():
+        raise InputError("stereo disparity has no valid pixel: the images are blank or textureless, left and "
+                         "right are swapped, or the scene is nearer than num_disparities allows")
+    return disparity
+
+
+def _geometry(calib: Any) -> tuple[float, float, float]:
+    if isinstance(calib, StereoCalibration):
+        if not calib.rectified:
+            from .rectify import Rectifier
+
+            calib = Rectifier(calib).rectified_calibration
+        return calib.focal_px, calib.baseline_m, calib.doffs
+    if isinstance(calib, Mapping):
+        try:
+            return float(calib["focal_px"]), float(calib["baseline_m"]), float(calib.get("doffs", 0.0))
+        except KeyError as exc:
+            raise CalibrationError(f"stereo geometry mapping is missing {exc}") from None
+    if isinstance(calib, (tuple, list)) and len(calib) in (2, 3):
+        return float(calib[0]), float(calib[1]), float(calib[2]) if len(calib) == 3 else 0.0
+    raise CalibrationError(f"expected a StereoCalibration, (focal_px, baseline_m[, doffs]) or a mapping, "
+                           f"got {type(calib).__name__}")
+
+
+def compute_disparity(left: np.ndarray, right: np.ndarray, calib_or_params: Any,
+                      config: StereoConfig | None = None, *, rectify: bool | None = None,
+                      allow_empty: bool = False) -> Disparity:
+    """One-shot disparity of a stereo pair (builds a matcher each call; use :class:`StereoMatcher` in loops).
+
+    ``calib_or_params``: a :class:`StereoCalibration` (an unrectified one rectifies the pair first,
+    unless ``rectify=False``), a ``(focal_px, baseline_m[, doffs])`` tuple or a mapping with those keys.
+    """
+    left, right = check_pair(left, right)
+    if isinstance(calib_or_params, StereoCalibration) and (rectify or (rectify is None
+                                                                        and not calib_or_params.rectified)):
+        from .rectify import Rectifier
+
+        rect = Rectifier(calib_or_params)
+        left, right = rect(left, right)
+        calib_or_params = rect.rectified_calibration
+    f, b, doffs = _geometry(calib_or_params)
+    return StereoMatcher(f, b, doffs, config).compute(left, right, allow_empty=allow_empty)
