@@ -96,7 +96,7 @@ class StereoCalibration:
         import cv2
 
         R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
-            self.K1, self.D1, self.K2, self.D2, self.image_size, self.R, self.T,
+            self.K1, self.D1, self.K2, self.D2, self.image_size, self.R, self.T.reshape(3, 1),
             flags=cv2.CALIB_ZERO_DISPARITY, alpha=0,
         )
         self._rect = {"R1": R1, "R2": R2, "P1": P1, "P2": P2, "Q": Q}
@@ -155,7 +155,8 @@ class StereoCalibration:
         fs.write("image_width", self.image_size[0])
         fs.write("image_height", self.image_size[1])
         for name in ("K1", "D1", "K2", "D2", "R"):
-            fs.write(name, np.asarray(getattr(self, name), np.float64))
+            value = np.asarray(getattr(self, name), np.float64)
+            fs.write(name, value.reshape(1, -1) if name.startswith("D") else value)
         fs.write("T", self.T.reshape(3, 1).astype(np.float64))
         fs.write("rectified", int(self.rectified))
         fs.write("doffs", self.doffs)
@@ -312,6 +313,8 @@ _ALIASES = {
 def _opencv_matrix(node: Any) -> Any:
     if isinstance(node, dict) and "data" in node and "rows" in node and "cols" in node:
         return np.asarray(node["data"], np.float64).reshape(int(node["rows"]), int(node["cols"]))
+    if isinstance(node, dict) and "data" in node and "sizes" in node:  # opencv-nd-matrix
+        return np.asarray(node["data"], np.float64).reshape([int(v) for v in np.atleast_1d(node["sizes"])])
     return node
 
 
