@@ -15,10 +15,22 @@ def texture(h: int, w: int, seed: int = 0) -> np.ndarray:
 
 
 def shifted_pair(disparity: np.ndarray, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """A rectified pair whose true left disparity is ``disparity`` (H x W, px): right(x - d) = left(x)."""
+    """A rectified pair whose true LEFT disparity is ``disparity`` (H x W, px): ``right[x - d] = left[x]``.
+
+    Integer disparities are forward-warped exactly (nearer pixels win; right-image holes = pixels
+    occluded in the left view get fresh texture); other maps use a backward warp (exact for constant d).
+    """
     h, w = disparity.shape
     left = texture(h, w, seed)
-    # right(x) = left(x + d(x)) approximately (backward warp with the left-indexed disparity)
+    if np.allclose(disparity, np.round(disparity)):
+        right = texture(h, w, seed + 1000)
+        d = np.round(disparity).astype(np.int64)
+        order = np.argsort(d, axis=None, kind="stable")  # far first, near overwrite
+        ys, xs = np.unravel_index(order, d.shape)
+        xr = xs - d[ys, xs]
+        ok = xr >= 0
+        right[ys[ok], xr[ok]] = left[ys[ok], xs[ok]]
+        return left, right
     xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     right = cv2.remap(left, xs + disparity.astype(np.float32), ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     return left, right

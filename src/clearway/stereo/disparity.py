@@ -139,11 +139,15 @@ class StereoMatcher:
 
         raw_r = matcher.compute(cv2.flip(right, 1), cv2.flip(left, 1))
         disp_r = cv2.flip(raw_r, 1).astype(np.float32) / 16.0
-        _h, w = disp.shape
+        w = disp.shape[1]
         xs = np.arange(w, dtype=np.float32)[None, :] - disp
         xr = np.clip(np.round(xs).astype(np.int64), 0, w - 1)
         dr = np.take_along_axis(disp_r, xr, axis=1)
-        return (xs >= 0) & (np.abs(disp - dr) <= max_diff) & (dr > matcher.getMinDisparity() - 1)
+        min_d = matcher.getMinDisparity()
+        agree = (np.abs(disp - dr) <= max_diff) & (dr > min_d - 1)
+        # the mirrored pass has no search range in the right image's last columns: unverifiable, kept
+        unverifiable = xr >= w - (min_d + matcher.getNumDisparities())
+        return (xs >= 0) & (agree | unverifiable)
 
     def _wls(self, matcher: Any, left: np.ndarray, right: np.ndarray, raw: np.ndarray) -> tuple[np.ndarray,
                                                                                               np.ndarray]:
