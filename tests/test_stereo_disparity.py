@@ -136,11 +136,12 @@ def test_middlebury_adirondack_end_to_end():
     base = shared_path("data", "stereo", "middlebury2014_Q", "Adirondack")
     left, right = cv2.imread(str(base / "im0.png")), cv2.imread(str(base / "im1.png"))
     calib = load_calibration(base / "calib.txt")
-    disp = compute_disparity(left, right, calib, StereoConfig(num_disparities=80))
+    disp = compute_disparity(left, right, calib)  # clearway defaults: seed 004 SGBM, 64 disparities
     gt = _read_pfm(base / "disp0GT.pfm")
-    m = disparity_metrics(disp.values, gt, disp.valid, np.isfinite(gt))
-    # measured with these settings: coverage 0.80, EPE 1.0 px, bad-2 0.10 (docs/stereo.md)
-    assert m["coverage"] > 0.7 and m["epe"] < 1.5 and m["bad2"] < 0.15
+    nocc = np.isfinite(gt) & (cv2.imread(str(base / "mask0nocc.png"), 0) == 255)
+    m = disparity_metrics(disp.values, gt, disp.valid, nocc)
+    # measured (docs/stereo.md): coverage 0.897, EPE 1.04 px, bad-2 0.059 on non-occluded GT
+    assert m["coverage"] > 0.85 and m["epe"] < 1.3 and m["bad2"] < 0.08
     z = disp.depth_m()
     zgt = calib.focal_px * calib.baseline_m / (gt + calib.doffs)
     ok = disp.valid & np.isfinite(gt)
