@@ -10,7 +10,9 @@ concurrently (per-stage medians and end-to-end FPS). No target comes from the se
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
@@ -60,6 +62,16 @@ def _pipeline_rows(pipe, frames: list[Frame], runs: int, prefix: str, note: str)
     return rows
 
 
+def detector_model() -> str:
+    """YOLOv8n int8 ONNX for the concurrent row: ``$CLEARWAY_BENCH_DETECTOR``, the shared fixture
+    (``$CLEARWAY_FIXTURES/models``, default ``../shared``) or the registry name."""
+    env = os.environ.get("CLEARWAY_BENCH_DETECTOR")
+    if env:
+        return env
+    fixture = Path(os.environ.get("CLEARWAY_FIXTURES", "../shared")) / "models" / "yolov8n_int8.onnx"
+    return str(fixture.resolve()) if fixture.is_file() else "clearway-yolov8n-int8-onnx"
+
+
 def run(quick: bool = False) -> list[BenchRow]:
     from .disparity import StereoMatcher
     from .distance import object_distances
@@ -104,7 +116,7 @@ def run(quick: bool = False) -> list[BenchRow]:
         from ..detect.stage import build as build_detector
 
         det_cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(
-            update={"enabled": True, "model": "yolov8n", "classes": ["car", "truck", "bus", "person"],
+            update={"enabled": True, "model": detector_model(), "classes": ["car", "truck", "bus", "person"],
                     "track": True})})
         det = build_detector(det_cfg)
     except Exception as exc:  # the detector is another module; report why the row is missing

@@ -46,8 +46,8 @@ def ground_from_geometry(disparity: Disparity, camera_height_m: float, cy: float
     return GroundLine(disparity.baseline_m / camera_height_m, float(cy), float(camera_height_m), 1.0, "geometry")
 
 
-def fit_ground(disparity: Disparity, lower_fraction: float = 0.5, tol_px: float = 1.0, iterations: int = 200,
-               max_points: int = 4000, height_range_m: tuple[float, float] = (0.1, 5.0),
+def fit_ground(disparity: Disparity, lower_fraction: float = 0.5, tol_px: float = 1.0, iterations: int = 128,
+               max_points: int = 2000, height_range_m: tuple[float, float] = (0.1, 5.0),
                min_inlier_fraction: float = 0.2, min_row_span: float = 0.15, seed: int = 0) -> GroundLine | None:
     """RANSAC fit of the ground line on the lower ``lower_fraction`` of the image; ``None`` if implausible.
 
