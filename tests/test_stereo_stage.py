@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from clearway.config import load_config
-from clearway.errors import CalibrationError
+from clearway.errors import CalibrationError, InputError
 from clearway.pipeline import FunctionStage, Pipeline
 from clearway.stereo.obstacles import fit_ground, ground_from_geometry, height_above_ground, obstacle_map
 from clearway.stereo.stage import build_collision, build_disparity, build_distance
@@ -117,16 +117,32 @@ def test_stage_errors_are_clear():
     assert "not rectified" in bad.errors[0].message
 
 
-def test_calibrated_size_mismatch_and_scaling():
-    cfg = _kitti_config()
-    stage = build_disparity(cfg)
+def test_calibrated_size_mismatch_and_scaling(tmp_path):
     from clearway.types import FrameResult
 
+    base = shared_path("data", "stereo", "middlebury2014_Q", "Adirondack")
+    left, right = cv2.imread(str(base / "im0.png")), cv2.imread(str(base / "im1.png"))
+    cfg = load_config(overrides={"stereo": {"enabled": True, "calibration": str(base / "calib.txt")}})
+    r = FrameResult(Frame(cv2.resize(left, (359, 248)), right=cv2.resize(right, (359, 248))))
+    build_disparity(cfg)(r)  # same aspect: the calibration is scaled, f and doffs halve
+    assert r.disparity.focal_px == pytest.approx(1038.018 / 2, rel=0.01)
+    assert r.disparity.doffs == pytest.approx(53.271 / 2, rel=0.01)
+    with pytest.raises(InputError, match="718x496"):
+        build_disparity(cfg)(FrameResult(Frame(left[:, :600], right=right[:, :600])))
+    # KITTI object calib files carry no image size: other KITTI sizes are crops, not rescaled
     f = _kitti_frame()
-    small = Frame(cv2.resize(f.image, (621, 188)), right=cv2.resize(f.right, (621, 188)))
-    r = FrameResult(small)
-    stage(r)  # same aspect: the calibration is scaled, f and doffs halve
-    assert r.disparity.focal_px == pytest.approx(721.5377 / 2, rel=0.01)
-    stage2 = build_disparity(cfg)
-    with pytest.raises(Exception, match="calibration"):
-        stage2(FrameResult(Frame(f.image[:, :900], right=f.right[:, :900])))
+    r = FrameResult(Frame(f.image[:370, :1224], right=f.right[:370, :1224]))
+    build_disparity(_kitti_config())(r)
+    assert r.disparity.focal_px == pytest.approx(721.5377)
+
+
+def test_assembly_builds_the_stereo_stages():
+    cfg = load_config(overrides={"stereo": {"enabled": True, "focal_px": F, "baseline_m": B},
+                                 "collision": {"enabled": True}})
+    with Pipeline.from_config(cfg) as pipe:
+        names = [s.name for s in pipe.stages]
+        assert {"stereo", "stereo_distance", "collision"} <= set(names)
+        assert names.index("stereo") < names.index("stereo_distance") < names.index("collision")
+        left, right = shifted_pair(floor_scene(), seed=2)
+        r = pipe.process(Frame(left, right=right))
+        assert r.disparity is not None and r.obstacle_map is not None

@@ -41,6 +41,8 @@ class StereoCalibration:
         doffs: disparity offset, px (Middlebury ``cx1 - cx0``); ``Z = f*B/(d + doffs)``.
         source: file and format it was read from.
         notes: remarks made while loading (e.g. which baseline was trusted).
+        size_known: False when the file has no image size (KITTI object): frames of any size are
+            accepted as crops of the same rectified camera and the intrinsics are not rescaled.
     """
 
     K1: np.ndarray
@@ -54,6 +56,7 @@ class StereoCalibration:
     doffs: float = 0.0
     source: str = ""
     notes: list[str] = field(default_factory=list)
+    size_known: bool = True
 
     def __post_init__(self) -> None:
         self.K1 = _mat(self.K1, (3, 3), "K1")
@@ -109,7 +112,7 @@ class StereoCalibration:
         w, h = self.image_size
         return StereoCalibration(S @ self.K1, self.D1, S @ self.K2, self.D2, self.R, self.T,
                                  (round(w * sx), round(h * sy)), self.rectified, self.doffs * sx, self.source,
-                                 [*self.notes, f"scaled by {sx:g} x {sy:g}"])
+                                 [*self.notes, f"scaled by {sx:g} x {sy:g}"], self.size_known)
 
     # ------------------------------------------------------------------ checks
 
@@ -133,8 +136,8 @@ class StereoCalibration:
             raise CalibrationError(f"image size must be positive, got {w}x{h} ({self.source})")
 
     def check_frame(self, width: int, height: int) -> None:
-        """Raise :class:`InputError` when frames do not have the calibrated size."""
-        if (int(width), int(height)) != self.image_size:
+        """Raise :class:`InputError` when frames do not have the calibrated size (if the file gave one)."""
+        if self.size_known and (int(width), int(height)) != self.image_size:
             w, h = self.image_size
             raise InputError(f"frames are {width}x{height} but the calibration ({self.source or 'given'}) is for "
                              f"{w}x{h}; calibrate at this size or resize the frames")
@@ -225,11 +228,12 @@ def _from_projections(P_left: np.ndarray, P_right: np.ndarray, image_size: tuple
 # --------------------------------------------------------------------------- readers
 
 
-def load_kitti_object(path: str | Path, image_size: tuple[int, int] = (1242, 375)) -> StereoCalibration:
+def load_kitti_object(path: str | Path, image_size: tuple[int, int] | None = None) -> StereoCalibration:
     """KITTI object ``calib/*.txt``: left = camera 2 (``P2``), right = camera 3 (``P3``), rectified.
 
     ``f = P2[0,0]``, ``B = (P2[0,3] - P3[0,3]) / f``. The file has no image size; KITTI's is
-    about 1242x375 (it varies by a few pixels per drive), pass ``image_size`` to be exact.
+    about 1242x375 (it varies by a few pixels per drive), so ``size_known`` is False unless
+    ``image_size`` is passed: frames of other sizes are then taken as they are, not rescaled.
     """
     path = Path(path)
     kv = _key_values(_read_text(path))
@@ -239,7 +243,9 @@ def load_kitti_object(path: str | Path, image_size: tuple[int, int] = (1242, 375
     except (KeyError, ValueError) as exc:
         raise CalibrationError(f"{path}: not a KITTI object calib file (needs P2 and P3 with 12 values): {exc}") \
             from None
-    return _from_projections(P2, P3, image_size, f"{path} (KITTI object)")
+    calib = _from_projections(P2, P3, image_size or (1242, 375), f"{path} (KITTI object)")
+    calib.size_known = image_size is not None
+    return calib
 
 
 def load_kitti_raw(path: str | Path, left: str | None = None, right: str | None = None) -> StereoCalibration:

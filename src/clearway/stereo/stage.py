@@ -57,7 +57,7 @@ class DisparityStage:
                                          source="stereo.focal_px/baseline_m")
         cal = self.rectifier.rectified_calibration if self.rectifier is not None else self.calibration
         cw, ch = cal.image_size
-        if (cw, ch) != (width, height):
+        if cal.size_known and (cw, ch) != (width, height):
             sx, sy = width / cw, height / ch
             if abs(sx - sy) > 0.01 * sx or self.rectifier is not None:
                 cal.check_frame(width, height)  # raises: aspect changed, or maps need the calibrated size
