@@ -71,6 +71,15 @@ def test_wls_without_contrib_says_so():
         StereoMatcher(*GEOM, config=StereoConfig(wls=True))
 
 
+@pytest.mark.skipif(not has_ximgproc(), reason="needs opencv-contrib (cv2.ximgproc)")
+def test_wls_with_contrib():
+    d_true = np.full((120, 200), 12.0, np.float32)
+    left, right = shifted_pair(d_true, seed=4)
+    disp = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, wls=True))
+    assert disp.coverage > 0.5
+    assert np.median(np.abs(disp.values[disp.valid] - 12.0)) < 0.5
+
+
 def test_mismatched_sizes():
     with pytest.raises(InputError, match="differ in size"):
         compute_disparity(texture(100, 120), texture(100, 128), GEOM)
