@@ -35,7 +35,8 @@ def _pattern(text: str) -> tuple[int, int]:
 @click.command(name="calibrate")
 @click.argument("left")
 @click.argument("right", required=False)
-@click.option("--pattern", default="9x6", show_default=True, help="inner corners per row x per column")
+@click.option("--pattern", default="9x6", show_default=True,
+              help="inner corners, columns x rows (a 10x7-square board is 9x6)")
 @click.option("--square", "square_m", type=float, default=0.025, show_default=True,
               help="chessboard square size in metres")
 @click.option("--side-by-side", is_flag=True, help="LEFT holds side-by-side frames (left half | right half)")
