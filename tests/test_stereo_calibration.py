@@ -9,8 +9,9 @@ from clearway.stereo.calibration import (
     load_calibration,
     rectified_calibration,
 )
-from conftest import shared_path
 from stereo_synth import K_TRUE, T_TRUE, chessboard_pairs
+
+from conftest import shared_path
 
 
 def test_kitti_object_000107():

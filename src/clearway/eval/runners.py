@@ -516,9 +516,16 @@ def object_distance_errors(detections: Any, disparity: Any, gt_depth_m: np.ndarr
 
 
 def _disparity_fn(fn: Callable[..., Any] | None) -> Callable[..., Any]:
+    """``fn(left, right, params, geometry)``: the given function, or SGBM with the pair's geometry."""
     if fn is not None:
-        return fn
-    return _concept("clearway.stereo", "compute_disparity")
+        return lambda left, right, params, geometry: fn(left, right, params)
+    compute = _concept("clearway.stereo", "compute_disparity")
+
+    def sgbm(left: np.ndarray, right: np.ndarray, params: Any, geometry: Any) -> Any:
+        geo = (1.0, 1.0, 0.0) if geometry is None else (geometry.focal_px, geometry.baseline_m, geometry.doffs)
+        return compute(left, right, geo, config=params)
+
+    return sgbm
 
 
 def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[..., Any] | None = None,
@@ -543,7 +550,7 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
     items, all_pred_m, all_gt_m, objects = [], [], [], []
     for s in _progress(samples, "stereo", len(samples), progress):
         left, right = L.read_image(s.left), L.read_image(s.right)
-        disp = fn(left, right, params)
+        disp = fn(left, right, params, s.geometry)
         gt = s.gt()
         if disp.values.shape != gt.shape:
             raise InputError(f"{s.name}: disparity {disp.values.shape} differs from GT {gt.shape}")
