@@ -6,6 +6,7 @@ quantising inputs and dequantising outputs themselves (``raw=True`` skips it).
 """
 
 from .quant import TensorSpec, dequantize, quantize
-from .session import OnnxSession, Session, TFLiteSession, open_session
+from .session import PROVIDER_ALIASES, OnnxSession, Session, TFLiteSession, open_session, resolve_providers
 
-__all__ = ["OnnxSession", "Session", "TFLiteSession", "TensorSpec", "dequantize", "open_session", "quantize"]
+__all__ = ["PROVIDER_ALIASES", "OnnxSession", "Session", "TFLiteSession", "TensorSpec", "dequantize", "open_session", "quantize",
+           "resolve_providers"]

@@ -72,6 +72,39 @@ class Session(ABC):
         return "\n".join(lines)
 
 
+PROVIDER_ALIASES = {
+    "cpu": "CPUExecutionProvider",
+    "cuda": "CUDAExecutionProvider",
+    "tensorrt": "TensorrtExecutionProvider",
+    "openvino": "OpenVINOExecutionProvider",
+    "coreml": "CoreMLExecutionProvider",
+    "directml": "DmlExecutionProvider",
+    "dml": "DmlExecutionProvider",
+    "rocm": "ROCMExecutionProvider",
+    "qnn": "QNNExecutionProvider",
+    "xnnpack": "XnnpackExecutionProvider",
+}
+
+
+def resolve_providers(providers: Sequence[str | tuple[str, Mapping[str, Any]]] | None,
+                      available: Sequence[str]) -> list[str | tuple[str, dict[str, Any]]]:
+    """Map config names (``"cuda"``, ``"openvino"``, full EP names, or ``(name, options)``) to the
+    installed ONNX Runtime execution providers, in the given order; CPU is always the last fallback.
+
+    Providers that are not installed are skipped (the session's ``providers`` attribute tells
+    what was actually used).
+    """
+    chosen: list[str | tuple[str, dict[str, Any]]] = []
+    for item in providers or ["CPUExecutionProvider"]:
+        name, opts = (item[0], dict(item[1])) if isinstance(item, (tuple, list)) else (item, {})
+        full = PROVIDER_ALIASES.get(str(name).lower(), str(name))
+        if full in available and full not in [c if isinstance(c, str) else c[0] for c in chosen]:
+            chosen.append((full, opts) if opts else full)
+    if "CPUExecutionProvider" not in [c if isinstance(c, str) else c[0] for c in chosen]:
+        chosen.append("CPUExecutionProvider")
+    return chosen
+
+
 class OnnxSession(Session):
     """ONNX Runtime session; execution providers are tried in the given order."""
 
@@ -84,15 +117,16 @@ class OnnxSession(Session):
         opts = ort.SessionOptions()
         if threads:
             opts.intra_op_num_threads = threads
+            opts.inter_op_num_threads = 1
         opts.log_severity_level = 3
-        available = ort.get_available_providers()
-        wanted = list(providers or ["CPUExecutionProvider"])
-        chosen = [p for p in wanted if p in available] or ["CPUExecutionProvider"]
+        self.requested_providers = list(providers or ["CPUExecutionProvider"])
+        chosen = resolve_providers(providers, ort.get_available_providers())
         try:
             self._sess = ort.InferenceSession(str(path), sess_options=opts, providers=chosen)
         except Exception as exc:
             raise ModelError(f"cannot load ONNX model {path}: {exc}") from None
         self.providers = self._sess.get_providers()
+        self.metadata: dict[str, str] = dict(self._sess.get_modelmeta().custom_metadata_map)
         self.inputs = [self._spec(t) for t in self._sess.get_inputs()]
         self.outputs = [self._spec(t) for t in self._sess.get_outputs()]
         self._names = [t.name for t in self.outputs]
@@ -133,7 +167,8 @@ class TFLiteSession(Session):
         delegates = []
         if delegate:
             if not os.path.isfile(delegate):
-                raise ModelError(f"delegate library not found: {delegate}")
+                raise ModelError(f"delegate library not found: {delegate} (give the path of the delegate "
+                                 "shared library, e.g. /usr/lib/libvx_delegate.so on an i.MX8M Plus)")
             try:
                 delegates.append(load_delegate(delegate, dict(delegate_options or {})))
             except Exception as exc:
@@ -145,10 +180,22 @@ class TFLiteSession(Session):
             self._interp.allocate_tensors()
         except Exception as exc:
             raise ModelError(f"cannot load TFLite model {path}: {exc}") from None
+        self._refresh()
+
+    def _refresh(self) -> None:
         self._in = self._interp.get_input_details()
         self._out = self._interp.get_output_details()
         self.inputs = [self._spec(d) for d in self._in]
         self.outputs = [self._spec(d) for d in self._out]
+
+    def resize_input(self, index: int, shape: Sequence[int]) -> None:
+        """Give a dynamic input a concrete shape (for models exported with a dynamic size)."""
+        try:
+            self._interp.resize_tensor_input(self._in[index]["index"], [int(s) for s in shape], strict=True)
+            self._interp.allocate_tensors()
+        except Exception as exc:
+            raise ModelError(f"{self.path.name}: cannot resize input {index} to {list(shape)}: {exc}") from None
+        self._refresh()
 
     @staticmethod
     def _spec(d: Mapping[str, Any]) -> TensorSpec:
@@ -156,7 +203,8 @@ class TFLiteSession(Session):
         scales = np.asarray(q.get("scales", []), np.float32)
         zps = np.asarray(q.get("zero_points", []), np.int64)
         quantized = scales.size > 0 and np.issubdtype(np.dtype(d["dtype"]), np.integer)
-        shape = tuple(int(s) for s in d.get("shape_signature", d["shape"]))
+        sig = d.get("shape_signature")
+        shape = tuple(int(s) for s in (sig if sig is not None and len(sig) else d["shape"]))
         return TensorSpec(
             d["name"], shape, np.dtype(d["dtype"]),
             scales if quantized else None,
