@@ -51,11 +51,11 @@ def plan(src_hw: tuple[int, int], dst_hw: tuple[int, int], center: bool = True) 
     sh, sw = int(src_hw[0]), int(src_hw[1])
     dh, dw = int(dst_hw[0]), int(dst_hw[1])
     r = min(dh / sh, dw / sw)
-    new_w = min(dw, max(1, int(round(sw * r))))
-    new_h = min(dh, max(1, int(round(sh * r))))
+    new_w = min(dw, max(1, round(sw * r)))
+    new_h = min(dh, max(1, round(sh * r)))
     if center:
-        top = int(round((dh - new_h) / 2 - 0.1))
-        left = int(round((dw - new_w) / 2 - 0.1))
+        top = round((dh - new_h) / 2 - 0.1)
+        left = round((dw - new_w) / 2 - 0.1)
     else:
         top = left = 0
     return Letterbox(sh, sw, dh, dw, new_h, new_w, max(top, 0), max(left, 0))

@@ -8,5 +8,5 @@ quantising inputs and dequantising outputs themselves (``raw=True`` skips it).
 from .quant import TensorSpec, dequantize, quantize
 from .session import PROVIDER_ALIASES, OnnxSession, Session, TFLiteSession, open_session, resolve_providers
 
-__all__ = ["PROVIDER_ALIASES", "OnnxSession", "Session", "TFLiteSession", "TensorSpec", "dequantize", "open_session", "quantize",
-           "resolve_providers"]
+__all__ = ["PROVIDER_ALIASES", "OnnxSession", "Session", "TFLiteSession", "TensorSpec", "dequantize",
+           "open_session", "quantize", "resolve_providers"]
