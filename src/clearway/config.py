@@ -61,7 +61,11 @@ class DetectorConfig(_Section):
     providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"])
     delegate: str | None = Field(None, description="path of a LiteRT external delegate .so")
     delegate_options: dict[str, str] = Field(default_factory=dict)
-    track: bool = False
+    track: bool = Field(False, description="ByteTrack multi-object tracking, fills detections.track_id")
+    track_buffer: int = Field(30, ge=1, description="frames a lost track is kept")
+    track_activation: float = Field(0.25, ge=0, le=1, description="minimum confidence that starts a track")
+    track_match: float = Field(0.8, gt=0, le=1, description="track/detection matching threshold")
+    frame_rate: float = Field(30.0, gt=0, description="source frame rate for the tracker")
 
 
 class DepthConfig(_Section):
