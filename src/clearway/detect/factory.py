@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import ModelError
+from ..errors import ClearwayError, ModelError
 from ..models.cache import resolve_model
 from ..models.labels import embedded_metadata, embedded_names, load_labels, read_labels, shipped_labels
 from ..models.registry import REGISTRY, ModelEntry, find_entry_by_filename
@@ -137,5 +137,7 @@ def load_detector(model: str | Path, family: str = "auto", labels: Any = None, *
         from .yolox import YoloxDetector as cls
     try:
         return cls(session, names, opts)
+    except ClearwayError:
+        raise
     except (IndexError, ValueError, TypeError) as exc:
         raise ModelError(f"{path.name} does not fit the '{fam}' family: {exc} ({_signature(session)})") from None
