@@ -47,3 +47,31 @@ def test_tflite_session_dequantises_and_checks_shapes():
     assert out.dtype == np.float32 and out.shape == (1, 224, 224, 1) and 0 <= out.min() <= out.max() < 18.5
     with pytest.raises(InputError, match="expects shape"):
         sess.run([np.zeros((1, 100, 100, 3), np.float32)])
+
+
+def test_provider_resolution_by_config_name():
+    from clearway.runtime import resolve_providers
+
+    avail = ["CUDAExecutionProvider", "OpenVINOExecutionProvider", "CPUExecutionProvider"]
+    assert resolve_providers(["cuda", "openvino"], avail) == ["CUDAExecutionProvider", "OpenVINOExecutionProvider",
+                                                              "CPUExecutionProvider"]
+    # not installed -> skipped, CPU stays the fallback; options pass through
+    assert resolve_providers(["coreml", ("cuda", {"device_id": 1})], avail) == [
+        ("CUDAExecutionProvider", {"device_id": 1}), "CPUExecutionProvider"]
+    assert resolve_providers(None, ["CPUExecutionProvider"]) == ["CPUExecutionProvider"]
+
+
+def test_onnx_session_threads_and_fallback_provider():
+    sess = open_session(shared_path("models", "FastestDet.onnx"), threads=1, providers=["cuda", "cpu"])
+    assert sess.providers[-1] == "CPUExecutionProvider"
+    out = sess.run([np.zeros((1, 3, 352, 352), np.float32)])[0]
+    assert out.shape == (1, 85, 22, 22)
+
+
+def test_tflite_raw_int8_matches_real_path():
+    sess = open_session(shared_path("models", "fomo_face_detection.tflite"), threads=1)
+    x = np.random.default_rng(0).integers(0, 256, (1, 96, 96, 3)).astype(np.float32)
+    real = sess.run([x / 255])[0]
+    raw = sess.run([(x - 128).astype(np.int8)], raw=True)[0]
+    assert raw.dtype == np.int8
+    np.testing.assert_allclose(real, (raw.astype(np.float32) + 128) / 256, atol=1e-7)
