@@ -105,3 +105,16 @@ def test_bad_options():
 def test_family_forced_on_wrong_model_is_a_model_error():
     with pytest.raises(ModelError, match="SSD post-process models have 4 outputs"):
         load_detector(shared_path("models", "FastestDet.onnx"), family="ssd")
+
+
+def test_pt_without_ultralytics_names_the_extra(tmp_path):
+    import importlib.util
+
+    from clearway.errors import MissingExtraError
+
+    if importlib.util.find_spec("ultralytics") is not None:
+        pytest.skip("ultralytics is installed here")
+    pt = tmp_path / "yolov8n.pt"
+    pt.write_bytes(b"\x80\x02not a real checkpoint" * 10)
+    with pytest.raises(MissingExtraError, match=r"clearway\[ultralytics\]"):
+        load_detector(pt)

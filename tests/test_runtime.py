@@ -75,3 +75,15 @@ def test_tflite_raw_int8_matches_real_path():
     raw = sess.run([(x - 128).astype(np.int8)], raw=True)[0]
     assert raw.dtype == np.int8
     np.testing.assert_allclose(real, (raw.astype(np.float32) + 128) / 256, atol=1e-7)
+
+
+def test_tflite_session_is_safe_to_share_between_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    sess = open_session(shared_path("models", "fomo_face_detection.tflite"), threads=1)
+    xs = [np.full((1, 96, 96, 3), v / 255, np.float32) for v in (0, 80, 160, 240)] * 4
+    serial = [sess.run([x])[0] for x in xs]
+    with ThreadPoolExecutor(4) as pool:
+        parallel = list(pool.map(lambda x: sess.run([x])[0], xs))
+    for a, b in zip(serial, parallel):
+        np.testing.assert_array_equal(a, b)

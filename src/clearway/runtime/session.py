@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -174,6 +175,7 @@ class TFLiteSession(Session):
             except Exception as exc:
                 raise ModelError(f"cannot load delegate {delegate}: {exc}") from None
         self.delegate = delegate
+        self._lock = threading.Lock()  # one interpreter is not re-entrant; ORT sessions are
         try:
             self._interp = Interpreter(model_path=str(path), num_threads=threads,
                                        experimental_delegates=delegates or None)
@@ -213,10 +215,11 @@ class TFLiteSession(Session):
         )
 
     def _invoke(self, arrays: list[np.ndarray]) -> list[np.ndarray]:
-        for d, a in zip(self._in, arrays):
-            self._interp.set_tensor(d["index"], a)
-        self._interp.invoke()
-        return [self._interp.get_tensor(d["index"]).copy() for d in self._out]
+        with self._lock:
+            for d, a in zip(self._in, arrays):
+                self._interp.set_tensor(d["index"], a)
+            self._interp.invoke()
+            return [self._interp.get_tensor(d["index"]).copy() for d in self._out]
 
 
 def open_session(path: str | Path, *, threads: int | None = None, providers: Sequence[str] | None = None,
