@@ -27,6 +27,12 @@ class UltralyticsDetector(Detector):
         names = {int(k): str(v) for k, v in dict(self.model.names).items()}
         if isinstance(labels, dict):
             names = {int(k): str(v) for k, v in labels.items()}
+        elif isinstance(labels, (list, tuple)):
+            names = dict(enumerate(map(str, labels)))
+        elif labels:
+            from ..models.labels import load_labels
+
+            names = dict(enumerate(load_labels(labels)))
         super().__init__(None, names, options)
         size = self.options.input_size
         self.imgsz = 640 if size is None else size
