@@ -118,3 +118,9 @@ def test_pt_without_ultralytics_names_the_extra(tmp_path):
     pt.write_bytes(b"\x80\x02not a real checkpoint" * 10)
     with pytest.raises(MissingExtraError, match=r"clearway\[ultralytics\]"):
         load_detector(pt)
+
+
+def test_anchor_based_yolov5_head_is_refused(tmp_path):
+    path = _onnx_model(tmp_path / "v5.onnx", [1, 3, 320, 320], {"output0": np.zeros((1, 3 * 2100, 85))})
+    with pytest.raises(ModelError, match="anchor-based YOLOv5"):
+        load_detector(path)

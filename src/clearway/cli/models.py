@@ -81,8 +81,8 @@ def verify_cmd(path: str, sha: str | None) -> None:
     from ..models.registry import find_entry_by_filename
 
     digest = verify(path, sha)
-    expected = sha or (find_entry_by_filename(Path(path).name) or None)
-    if expected is None or (not isinstance(expected, str) and not expected.sha256):
-        click.echo(f"{digest}  {path}  (no expected checksum known)")
-    else:
+    entry = find_entry_by_filename(Path(path).name)
+    if sha or (entry is not None and entry.sha256):
         click.echo(f"OK {digest}  {path}")
+    else:
+        click.echo(f"{digest}  {path}  (no expected checksum known)")

@@ -59,6 +59,10 @@ def recognise(session: Session, metadata: Mapping[str, str] | None = None) -> st
                 a, b = o[1], o[2]
                 if b == 85 and ih and iw and a == anchors_count(ih, iw):
                     return "yolox"
+                if b > 5 and ih and iw and a == 3 * anchors_count(ih, iw):
+                    raise ModelError(f"{session.path.name} looks like an anchor-based YOLOv5/v7 head with objectness "
+                                     f"({_signature(session)}); it is not supported: export the anchor-free "
+                                     "YOLOv5u / YOLOv8 / YOLO11 instead")
                 if (a > 4 and (b < 0 or a < b)) or b == 6 or b > 4:
                     return "yolo"
     raise ModelError(f"{session.path.name}: unknown detector signature ({_signature(session)}); "
