@@ -15,6 +15,7 @@ install: $(BIN)/python
 
 install-dev: $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[all]"
+	$(BIN)/python -m pip install --quiet --no-deps "trackers>=2.6"
 
 demo: install
 	$(BIN)/clearway demo --out $(OUT)
