@@ -182,6 +182,8 @@ class OutputConfig(_Section):
     baudrate: int = 115200
     show: bool = False
     inset: Literal["auto", "depth", "disparity", "none"] = "auto"
+    video_fps: float | None = Field(None, gt=0, description="frame rate of the annotated video; None = the source's")
+    video_codec: str = Field("mp4v", min_length=4, max_length=4, description="FourCC of the annotated video")
 
 
 class StageSpec(_Section):
@@ -195,6 +197,7 @@ class StageSpec(_Section):
 class PipelineConfig(_Section):
     concurrent: bool = Field(True, description="run detection and depth concurrently")
     stale_after_s: float = Field(1.0, gt=0, description="safe stop when perception is older than this")
+    max_frames: int | None = Field(None, ge=1, description="stop the run after this many processed frames")
     extra_stages: list[StageSpec] = Field(default_factory=list)
 
 

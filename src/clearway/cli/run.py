@@ -1,7 +1,94 @@
-"""``clearway run``: placeholder until issue #8 lands."""
+"""``clearway run``: the pipeline on a camera, video, image folder or stream, with outputs."""
 
 from __future__ import annotations
 
-from .common import not_built
+import re
+from typing import Any
 
-command = not_built("run", 8, "Run the pipeline on a camera, video, image folder or stream.")
+import click
+
+from .common import config_options, handle_errors, load_cli_config
+
+
+def _grid(value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
+    if not m:
+        raise click.BadParameter(f"'{value}' must look like ROWSxCOLS, e.g. 6x8", param_hint="--grid")
+    return int(m.group(1)), int(m.group(2))
+
+
+def cli_overrides(*, right: str | None, model: str | None, grid: str | None, smoothing: int | None,
+                  depth: bool | None, calibration: str | None, speech: bool | None, speed: float | None,
+                  video: str | None, jsonl: str | None, udp: str | None, serial: str | None, show: bool) -> dict:
+    """The nested config overrides that ``run``'s dedicated flags stand for."""
+    extra: dict[str, Any] = {}
+
+    def put(section: str, key: str, value: Any) -> None:
+        extra.setdefault(section, {})[key] = value
+
+    if right is not None:
+        put("source", "stereo_layout", "pair")
+    if model is not None:
+        put("detector", "enabled", True)
+        put("detector", "model", model)
+    rc = _grid(grid)
+    if rc is not None:
+        put("grid", "rows", rc[0])
+        put("grid", "cols", rc[1])
+    if smoothing is not None:
+        put("grid", "smoothing_n", smoothing)
+    if depth is not None:
+        put("depth", "enabled", depth)
+    if calibration is not None:
+        put("stereo", "enabled", True)
+        put("stereo", "calibration", calibration)
+    if speech is not None:
+        put("speech", "enabled", speech)
+    if speed is not None:
+        put("collision", "speed_mps", speed)
+    for key, value in (("video", video), ("jsonl", jsonl), ("udp", udp), ("serial", serial)):
+        if value is not None:
+            put("output", key, value)
+    if show:
+        put("output", "show", True)
+    return extra
+
+
+@click.command(name="run")
+@click.argument("source")
+@click.option("--right", default=None, help="right camera index or video of a stereo pair")
+@config_options
+@click.option("--model", default=None, help="detector: registry name or model file (.onnx/.tflite)")
+@click.option("--grid", "grid", default=None, metavar="ROWSxCOLS", help="obstacle grid size, e.g. 6x8")
+@click.option("--smoothing", type=click.IntRange(min=1), default=None, help="majority-vote window N")
+@click.option("--depth/--no-depth", default=None, help="monocular depth on/off")
+@click.option("--calibration", type=click.Path(dir_okay=False), default=None, help="stereo calibration file")
+@click.option("--speech/--no-speech", default=None, help="spoken guidance on/off")
+@click.option("--speed", type=click.FloatRange(min=0), default=None, metavar="MPS", help="own speed, m/s")
+@click.option("--video", default=None, metavar="OUT.mp4", help="write the annotated video")
+@click.option("--jsonl", default=None, metavar="OUT.jsonl", help="write one JSON record per frame")
+@click.option("--udp", default=None, metavar="HOST:PORT", help="send the packed grid message over UDP")
+@click.option("--serial", default=None, metavar="DEVICE", help="send the packed grid message to a serial port")
+@click.option("--show", is_flag=True, help="live window (when a display exists)")
+@click.option("--max-frames", type=click.IntRange(min=1), default=None, help="stop after N processed frames")
+@click.option("--progress/--no-progress", default=True, help="progress bar for files")
+@click.option("--quiet", "-q", is_flag=True, help="no summary")
+@handle_errors
+def command(source: str, right: str | None, config_path: str | None, preset: str | None,
+            overrides: tuple[str, ...], model: str | None, grid: str | None, smoothing: int | None,
+            depth: bool | None, calibration: str | None, speech: bool | None, speed: float | None,
+            video: str | None, jsonl: str | None, udp: str | None, serial: str | None, show: bool,
+            max_frames: int | None, progress: bool, quiet: bool) -> None:
+    """Run the pipeline on SOURCE: a camera index, video file, image folder or glob, stream URL
+    or GStreamer pipeline. Everything (outputs, source, model) is checked before the first frame."""
+    from ..io.runner import run
+
+    extra = cli_overrides(right=right, model=model, grid=grid, smoothing=smoothing, depth=depth,
+                          calibration=calibration, speech=speech, speed=speed, video=video, jsonl=jsonl,
+                          udp=udp, serial=serial, show=show)
+    cfg = load_cli_config(config_path, preset, overrides, extra)
+    summary = run(source, cfg, right=right, max_frames=max_frames, progress=progress)
+    if not quiet:
+        click.echo(summary.format())

@@ -1,0 +1,183 @@
+"""Pure drawing of a :class:`~clearway.types.FrameResult` onto its frame (OpenCV, BGR).
+
+Every function takes an image and returns a new annotated image; the input is never
+modified. Colours (BGR): green = safe / far, amber = caution / mid, red = warning / near.
+
+* boxes: coloured by the object's collision warning level if it has one, else by its
+  distance tier (``detections.data["tier"]``: ``"near"``/``"mid"``/``"far"`` or 2/1/0),
+  labelled ``"<class> <conf> <distance m>"``;
+* the obstacle grid: cell lines over the frame, occupied cells tinted red;
+* a depth (nearness, 1 = near) or disparity colour-map inset in the top-right corner;
+* the decision text at the bottom, coloured by severity; the FPS at the top-left.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..types import DepthMap, Detections, Disparity, FrameResult, HazardWarning, ObstacleGrid, Severity, WarningLevel
+
+GREEN = (60, 200, 60)
+AMBER = (0, 190, 255)
+RED = (40, 40, 230)
+WHITE = (255, 255, 255)
+BLACK = (0, 0, 0)
+
+LEVEL_COLOURS = {WarningLevel.SAFE: GREEN, WarningLevel.CAUTION: AMBER, WarningLevel.WARNING: RED}
+SEVERITY_COLOURS = {Severity.INFO: GREEN, Severity.ADVISORY: AMBER, Severity.WARNING: RED, Severity.CRITICAL: RED}
+_TIER_COLOURS = {"near": RED, "high": RED, "2": RED, "mid": AMBER, "medium": AMBER, "1": AMBER,
+                 "far": GREEN, "low": GREEN, "0": GREEN}
+
+
+def _cv2() -> Any:
+    import cv2
+
+    return cv2
+
+
+def as_bgr(image: np.ndarray) -> np.ndarray:
+    """A BGR copy of a grayscale or BGR image."""
+    cv2 = _cv2()
+    return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
+
+
+def _text(img: np.ndarray, text: str, org: tuple[int, int], colour: tuple[int, int, int], scale: float = 0.5,
+          background: bool = True) -> None:
+    cv2 = _cv2()
+    font, thick = cv2.FONT_HERSHEY_SIMPLEX, 1
+    (w, h), base = cv2.getTextSize(text, font, scale, thick)
+    x, y = org
+    if background:
+        cv2.rectangle(img, (x - 2, y - h - 3), (x + w + 2, y + base), BLACK, -1)
+    cv2.putText(img, text, (x, y), font, scale, colour, thick, cv2.LINE_AA)
+
+
+def box_colours(detections: Detections, warnings: list[HazardWarning] = ()) -> list[tuple[int, int, int]]:
+    """Colour of each box: its worst warning level, else its tier, else green."""
+    tiers = detections.data.get("tier")
+    colours = []
+    for i in range(len(detections)):
+        colour = GREEN
+        if tiers is not None:
+            colour = _TIER_COLOURS.get(str(tiers[i]).lower(), GREEN)
+        levels = [w.level for w in warnings if w.object_index == i]
+        if levels:
+            worst = max(levels, key=lambda lv: list(WarningLevel).index(lv))
+            colour = LEVEL_COLOURS[worst]
+        colours.append(colour)
+    return colours
+
+
+def box_label(detections: Detections, i: int) -> str:
+    names = detections.class_name
+    label = f"{names[i]} {float(detections.confidence[i]):.2f}"
+    if detections.track_id is not None and detections.track_id[i] >= 0:
+        label = f"#{int(detections.track_id[i])} " + label
+    if detections.distance_m is not None and math.isfinite(float(detections.distance_m[i])):
+        label += f" {float(detections.distance_m[i]):.1f}m"
+    return label
+
+
+def draw_detections(image: np.ndarray, detections: Detections | None,
+                    warnings: list[HazardWarning] = ()) -> np.ndarray:
+    """Boxes with labels and distances, coloured by warning level or tier."""
+    cv2 = _cv2()
+    out = as_bgr(image)
+    if detections is None or not len(detections):
+        return out
+    for i, colour in enumerate(box_colours(detections, list(warnings))):
+        x1, y1, x2, y2 = (round(float(v)) for v in detections.xyxy[i])
+        cv2.rectangle(out, (x1, y1), (x2, y2), colour, 2)
+        _text(out, box_label(detections, i), (x1 + 2, max(12, y1 - 4)), colour, 0.45)
+    return out
+
+
+def draw_grid(image: np.ndarray, grid: ObstacleGrid | None, alpha: float = 0.35) -> np.ndarray:
+    """Grid lines over the frame; occupied cells tinted red (cell ``(r, c)`` covers rows ``r*H/rows...``)."""
+    cv2 = _cv2()
+    out = as_bgr(image)
+    if grid is None:
+        return out
+    h, w = out.shape[:2]
+    ys = [round(r * h / grid.rows) for r in range(grid.rows + 1)]
+    xs = [round(c * w / grid.cols) for c in range(grid.cols + 1)]
+    tint = out.copy()
+    for r, c in zip(*np.nonzero(grid.occupancy)):
+        cv2.rectangle(tint, (xs[c], ys[r]), (xs[c + 1] - 1, ys[r + 1] - 1), RED, -1)
+    out = cv2.addWeighted(tint, alpha, out, 1 - alpha, 0)
+    for y in ys[1:-1]:
+        cv2.line(out, (0, y), (w - 1, y), WHITE, 1)
+    for x in xs[1:-1]:
+        cv2.line(out, (x, 0), (x, h - 1), WHITE, 1)
+    return out
+
+
+def colour_map(values: np.ndarray, valid: np.ndarray | None = None, lo: float | None = None,
+               hi: float | None = None) -> np.ndarray:
+    """``H x W`` float map -> BGR (INFERNO: bright = high); invalid / NaN pixels black."""
+    cv2 = _cv2()
+    v = np.asarray(values, np.float32)
+    ok = np.isfinite(v) if valid is None else (np.asarray(valid, bool) & np.isfinite(v))
+    if not ok.any():
+        return np.zeros((*v.shape, 3), np.uint8)
+    lo = float(v[ok].min()) if lo is None else lo
+    hi = float(v[ok].max()) if hi is None else hi
+    scaled = np.zeros(v.shape, np.uint8)
+    scaled[ok] = np.clip((v[ok] - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
+    out = cv2.applyColorMap(scaled, cv2.COLORMAP_INFERNO)
+    out[~ok] = 0
+    return out
+
+
+def draw_inset(image: np.ndarray, depth: DepthMap | None = None, disparity: Disparity | None = None,
+               mode: str = "auto", fraction: float = 0.3) -> np.ndarray:
+    """Put a depth (nearness) or disparity colour map, ``fraction`` of the width, in the top-right corner."""
+    cv2 = _cv2()
+    out = as_bgr(image)
+    if mode == "none":
+        return out
+    if mode in ("auto", "depth") and depth is not None:
+        cmap = colour_map(depth.nearness, lo=0.0, hi=1.0)
+    elif mode in ("auto", "disparity") and disparity is not None:
+        cmap = colour_map(disparity.values, disparity.valid)
+    else:
+        return out
+    h, w = out.shape[:2]
+    iw = max(8, int(w * fraction))
+    ih = max(8, round(cmap.shape[0] * iw / cmap.shape[1]))
+    ih = min(ih, h)
+    out[:ih, w - iw:] = cv2.resize(cmap, (iw, ih), interpolation=cv2.INTER_NEAREST)
+    cv2.rectangle(out, (w - iw, 0), (w - 1, ih - 1), WHITE, 1)
+    return out
+
+
+def draw_decision(image: np.ndarray, decision: Any) -> np.ndarray:
+    """The decision's action and message in a bar along the bottom, coloured by severity."""
+    cv2 = _cv2()
+    out = as_bgr(image)
+    if decision is None:
+        return out
+    h, w = out.shape[:2]
+    cv2.rectangle(out, (0, h - 24), (w - 1, h - 1), BLACK, -1)
+    text = f"{decision.action.value.upper()}: {decision.message}"
+    _text(out, text, (6, h - 7), SEVERITY_COLOURS.get(decision.severity, WHITE), 0.55, background=False)
+    return out
+
+
+def draw_fps(image: np.ndarray, fps: float | None) -> np.ndarray:
+    out = as_bgr(image)
+    if fps is not None and math.isfinite(fps):
+        _text(out, f"{fps:.1f} FPS", (6, 18), WHITE, 0.5)
+    return out
+
+
+def annotate(result: FrameResult, fps: float | None = None, inset: str = "auto") -> np.ndarray:
+    """The full overlay of one result: grid, boxes, inset, decision and FPS (a new BGR image)."""
+    out = draw_grid(result.frame.image, result.grid)
+    out = draw_detections(out, result.detections, result.warnings)
+    out = draw_inset(out, result.depth, result.disparity, inset)
+    out = draw_decision(out, result.decision)
+    return draw_fps(out, fps)
