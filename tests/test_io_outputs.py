@@ -1,0 +1,222 @@
+import json
+import socket
+
+import cv2
+import jsonschema
+import numpy as np
+import pytest
+
+from clearway.config import load_config
+from clearway.errors import OutputError
+from clearway.io import annotate as ann
+from clearway.io.outputs import JsonlSink, OutputsStage, UdpSink, VideoSink, build, check_config, record_schema
+from clearway.types import (
+    Action,
+    Decision,
+    DepthMap,
+    Detections,
+    Frame,
+    FrameResult,
+    HazardWarning,
+    ObstacleGrid,
+    Severity,
+    StageError,
+    WarningLevel,
+)
+
+
+def rich_result(index=3):
+    img = np.full((120, 160, 3), 90, np.uint8)
+    dets = Detections([[10, 20, 50, 80], [90, 30, 150, 100]], [0.9, 0.6], [0, 2], {0: "person", 2: "car"},
+                      track_id=[4, -1], distance_m=[3.2, np.nan], data={"tier": np.array(["far", "near"])})
+    occ = np.zeros((6, 8), bool)
+    occ[2, 1] = True
+    grid = ObstacleGrid(occ, np.where(occ, 3.2, np.nan).astype(np.float32))
+    return FrameResult(
+        frame=Frame(img, index=index, timestamp=index / 30, source="test"),
+        detections=dets, depth=DepthMap(np.tile(np.linspace(0, 1, 160, dtype=np.float32), (120, 1))),
+        grid_raw=grid, grid=grid,
+        proposals={"grid_direction": Decision(Action.SLIGHT_RIGHT, "Go right.")},
+        decision=Decision(Action.STOP, "Stop. Car ahead.", ("car",), Severity.WARNING, "zones"),
+        warnings=[HazardWarning("collision", WarningLevel.WARNING, "car", object_index=0, distance_m=3.2, ttc_s=1.5)],
+        timings={"detector": 12.5, "total": 20.0},
+        errors=[StageError("depth", "RuntimeError", "boom")],
+        extras={"note": "x"},
+    )
+
+
+def validator():
+    schema = record_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return jsonschema.Draft202012Validator(schema)
+
+
+def test_frame_and_event_records_validate():
+    v = validator()
+    stage = OutputsStage()
+    rec = stage.frame_record(rich_result())
+    assert rec["kind"] == "frame" and rec["schema"] == 1 and rec["frame"] == 3
+    v.validate(json.loads(json.dumps(rec, allow_nan=False)))
+    v.validate(stage.frame_record(FrameResult(frame=Frame(np.zeros((4, 4), np.uint8)))))
+    v.validate(stage._base("fail_safe") | {"decision": Decision.safe_stop("x").to_dict(), "stale_s": 1.2,
+                                             "last_frame": 7})
+    v.validate(stage._base("source_gap") | {"start_s": 1.0, "duration_s": 0.2, "reason": "r", "attempts": 2})
+
+
+@pytest.mark.parametrize("mutate", [
+    lambda r: r.pop("kind"),
+    lambda r: r["decision"].update(action="jump"),
+    lambda r: r["grid"].update(cells=[[2]]),
+    lambda r: r.update(schema=2),
+    lambda r: r["errors"].append({"stage": "x"}),
+    lambda r: r.pop("timings_ms"),
+])
+def test_schema_rejects_bad_records(mutate):
+    rec = json.loads(json.dumps(OutputsStage().frame_record(rich_result())))
+    mutate(rec)
+    with pytest.raises(jsonschema.ValidationError):
+        validator().validate(rec)
+
+
+def test_jsonl_flushed_per_line(tmp_path):
+    sink = JsonlSink(tmp_path / "log.jsonl")
+    sink.write({"a": 1})
+    sink.write({"b": np.float32(2.5)})
+    # readable by another reader before close: a crash loses nothing written so far
+    lines = (tmp_path / "log.jsonl").read_text().splitlines()
+    assert [json.loads(x) for x in lines] == [{"a": 1}, {"b": 2.5}]
+    sink.close()
+
+
+def test_video_sink_plays(tmp_path):
+    sink = VideoSink(tmp_path / "out.mp4", fps=15)
+    for i in range(7):
+        sink.write(np.full((90, 120, 3), i * 30, np.uint8))
+    sink.write(np.zeros((45, 60, 3), np.uint8))  # another size is resized to the first
+    sink.close()
+    cap = cv2.VideoCapture(str(tmp_path / "out.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 8
+    assert (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))) == (120, 90)
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(15)
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("jsonl", "{file}/log.jsonl", "cannot write JSONL"),
+    ("video", "{file}/out.mp4", "cannot write video"),
+    ("video", "{dir}", "is a folder"),
+    ("udp", "localhost", "HOST:PORT"),
+    ("udp", "127.0.0.1:99999", "HOST:PORT"),
+])
+def test_unwritable_outputs_fail_early(tmp_path, key, value, match):
+    (tmp_path / "plain").write_text("x")
+    value = value.format(file=tmp_path / "plain", dir=tmp_path)
+    cfg = load_config(overrides={"output": {key: value}})
+    with pytest.raises(OutputError, match=match):
+        check_config(cfg)
+    with pytest.raises(OutputError, match=match):
+        build(cfg)
+
+
+def test_build_none_without_outputs():
+    assert build(load_config()) is None
+
+
+def recv_socket():
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(2)
+    return rx
+
+
+def test_udp_transport_on_loopback():
+    rx = recv_socket()
+    seen = []
+
+    def encode(grid, counter, action):
+        seen.append((grid.rows, counter, action))
+        return np.packbits(grid.occupancy).tobytes() + bytes([counter % 256])
+
+    sink = UdpSink(f"127.0.0.1:{rx.getsockname()[1]}", encode=encode)
+    stage = OutputsStage(link=sink)
+    stage(rich_result(index=9))
+    data = rx.recv(2048)
+    assert np.array_equal(np.unpackbits(np.frombuffer(data[:-1], np.uint8))[:48].reshape(6, 8),
+                          rich_result().grid.occupancy)
+    assert data[-1] == 9 and seen == [(6, 9, Action.STOP)]
+    stage.send_safe_stop(Decision.safe_stop("lost"), 10)  # fail-safe: every cell blocked, STOP
+    assert np.unpackbits(np.frombuffer(rx.recv(2048)[:-1], np.uint8))[:48].all()
+    stage.close()
+    rx.close()
+
+
+def test_udp_packed_grid_decodes_on_loopback():
+    wire = pytest.importorskip("clearway.grid.wire")
+    rx = recv_socket()
+    cfg = load_config(overrides={"output": {"udp": f"127.0.0.1:{rx.getsockname()[1]}"}})
+    stage = build(cfg)
+    result = rich_result(index=42)
+    stage(result)
+    msg = wire.decode_message(rx.recv(4096))
+    assert (msg.rows, msg.cols, msg.frame_counter) == (6, 8, 42)
+    assert np.array_equal(np.asarray(msg.occupancy, bool), result.grid.occupancy)
+    assert msg.decision is Action.STOP
+    stage.close()
+    rx.close()
+
+
+def test_outputs_stage_writes_all(tmp_path):
+    cfg = load_config(overrides={"output": {"video": str(tmp_path / "o.mp4"), "jsonl": str(tmp_path / "o.jsonl")}})
+    stage = build(cfg)
+    for i in range(3):
+        stage(rich_result(i))
+    stage.write_event("summary", summary={})
+    stage.close()
+    stage.close()  # idempotent
+    lines = [json.loads(x) for x in (tmp_path / "o.jsonl").read_text().splitlines()]
+    assert [r["kind"] for r in lines] == ["frame", "frame", "frame", "summary"]
+    assert {"outputs.annotate", "outputs.video"} <= set(lines[0]["timings_ms"])  # the JSONL write is timed after
+    assert int(cv2.VideoCapture(str(tmp_path / "o.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+
+
+# --------------------------------------------------------------------------- drawing
+
+
+def test_annotate_colours_and_purity():
+    r = rich_result()
+    before = r.frame.image.copy()
+    out = ann.draw_detections(r.frame.image, r.detections, r.warnings)
+    assert np.array_equal(r.frame.image, before)  # input untouched
+    # box 0 has a WARNING collision warning -> red edge; box 1 tier "near" -> red; an amber case:
+    assert tuple(out[50, 10]) == ann.RED
+    assert tuple(out[60, 150]) == ann.RED
+    colours = ann.box_colours(r.detections, [HazardWarning("collision", WarningLevel.CAUTION, object_index=1)])
+    assert colours == [ann.GREEN, ann.AMBER]
+    assert ann.box_label(r.detections, 0) == "#4 person 0.90 3.2m"
+    assert ann.box_label(r.detections, 1) == "car 0.60"
+
+
+def test_draw_grid_tints_occupied_cells():
+    r = rich_result()
+    out = ann.draw_grid(r.frame.image, r.grid)
+    cell = out[2 * 20 + 5: 3 * 20 - 5, 20 + 5: 40 - 5]  # row 2, col 1 of a 6x8 grid over 120x160
+    free = out[5:15, 65:75]
+    assert cell[..., 2].mean() > free[..., 2].mean() + 30  # redder
+    assert np.array_equal(free, r.frame.image[5:15, 65:75])
+
+
+def test_inset_and_full_overlay():
+    r = rich_result()
+    out = ann.draw_inset(r.frame.image, r.depth, None, "auto", fraction=0.25)
+    assert not np.array_equal(out[2:20, 125:158], r.frame.image[2:20, 125:158])
+    assert np.array_equal(ann.draw_inset(r.frame.image, r.depth, None, "none"), r.frame.image)
+    gray = FrameResult(frame=Frame(np.zeros((60, 80), np.uint8)), decision=Decision.safe_stop("x"))
+    full = ann.annotate(gray, fps=12.3)
+    assert full.shape == (60, 80, 3)
+    assert full[-12:, :, 2].max() > 150  # red decision text for a critical decision
+    assert ann.annotate(r, fps=30.0).shape == (120, 160, 3)
+
+
+def test_colour_map_invalid_black():
+    v = np.array([[0.0, 1.0], [np.nan, 0.5]], np.float32)
+    cmap = ann.colour_map(v)
+    assert cmap.shape == (2, 2, 3) and not cmap[1, 0].any() and cmap[0, 1].sum() > cmap[0, 0].sum()
