@@ -12,6 +12,7 @@ The lead replaces them with the real builders after merging; nothing in ``src/``
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -31,7 +32,8 @@ class YoloStandin:
         self.session = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
         self.input = self.session.get_inputs()[0].name
         self.conf, self.iou, self.size = conf, iou, size
-        self.names = {0: "person", 1: "bicycle", 2: "car", 3: "motorcycle", 5: "bus", 7: "truck"}
+        labels = Path(model).with_name("coco80.txt")  # shared label file next to the model
+        self.names = dict(enumerate(labels.read_text().split("\n"))) if labels.exists() else {}
 
     def __call__(self, result) -> None:
         img = result.frame.image
@@ -137,3 +139,32 @@ def standin_toml(model: str | None = None, extra: str = "") -> str:
     parts.append('[[pipeline.extra_stages]]\ngroup = "mapping"\nfactory = "io_standins:build_grid"\n')
     parts.append('[[pipeline.extra_stages]]\ngroup = "reasoning"\nfactory = "io_standins:build_decide"\n')
     return "\n".join(parts) + extra
+
+
+class FakeSource:
+    """A file-like source that yields ``n_ok`` frames, then its reader raises (not a SourceError)."""
+
+    live = False
+    name = "fake-file"
+    fps = 30.0
+    skip = 1
+    expected_frames = None
+
+    def __init__(self, n_ok: int):
+        from clearway.io.sources import SourceStats
+
+        self.n_ok = n_ok
+        self.stats = SourceStats()
+        self.on_event = None
+        self._closed = __import__("threading").Event()
+
+    def frames(self):
+        from clearway.types import Frame
+
+        for i in range(self.n_ok):
+            self.stats.read += 1
+            yield Frame(np.full((48, 64, 3), i, np.uint8), index=i, timestamp=i / 30, source=self.name)
+        raise OSError("sensor died")
+
+    def close(self):
+        pass
