@@ -1,6 +1,7 @@
 import socket
 import threading
 import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import cv2
 import numpy as np
@@ -241,3 +242,44 @@ def test_close_stops_reader_thread():
     src.close()
     assert not any(t.name == "clearway-source-fake" and t.is_alive() for t in threading.enumerate())
     assert len(list(it)) <= 1  # at most the frame already captured; then the iterator ends
+
+
+class _MjpegHandler(BaseHTTPRequestHandler):
+    frames_per_connection = 15
+
+    def log_message(self, *args):
+        pass
+
+    def do_GET(self):
+        self.send_response(200)
+        self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+        self.end_headers()
+        for i in range(self.frames_per_connection):
+            jpg = cv2.imencode(".jpg", synthetic(i))[1].tobytes()
+            try:
+                self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpg)
+                                 + jpg + b"\r\n")
+            except OSError:
+                return
+            time.sleep(0.01)
+
+
+def test_http_mjpeg_stream_on_loopback_reconnects():
+    server = ThreadingHTTPServer(("127.0.0.1", 0), _MjpegHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    url = f"http://127.0.0.1:{server.server_address[1]}/video.mjpg"
+    try:
+        events = []
+        with open_source(url, cfg(target_width=80), on_event=events.append) as src:
+            assert src.live
+            frames = []
+            for f in src.frames():
+                frames.append(f)
+                if len(frames) == 20:  # more than one connection serves: the source reconnected
+                    break
+        assert frames[0].image.shape == (60, 80, 3) and frames[0].source == url
+        assert [f.index for f in frames] == sorted(f.index for f in frames)
+        assert src.stats.reopens >= 1 and events[0]["kind"] == "source_gap"
+    finally:
+        server.shutdown()
+        server.server_close()
