@@ -156,7 +156,6 @@ class FakeSource:
         self.n_ok = n_ok
         self.stats = SourceStats()
         self.on_event = None
-        self._closed = __import__("threading").Event()
 
     def frames(self):
         from clearway.types import Frame
@@ -165,6 +164,9 @@ class FakeSource:
             self.stats.read += 1
             yield Frame(np.full((48, 64, 3), i, np.uint8), index=i, timestamp=i / 30, source=self.name)
         raise OSError("sensor died")
+
+    def interrupt(self):
+        pass
 
     def close(self):
         pass

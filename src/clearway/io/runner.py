@@ -133,7 +133,9 @@ class Runner:
         """Ask the loop to stop after the current frame (thread- and signal-safe)."""
         self._stopped_by = reason
         self._stop.set()
-        self.source._closed.set()  # wakes a live source's wait; the reader thread ends
+        interrupt = getattr(self.source, "interrupt", None)
+        if callable(interrupt):
+            interrupt()  # a live source's wait ends; its reader thread stops
 
     def _signal(self, signum: int, _frame: Any) -> None:
         self._signals += 1

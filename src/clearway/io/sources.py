@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import glob as _glob
 import os
+import re
 import socket
 import threading
 import time
@@ -244,7 +245,7 @@ def reader_factory(spec: SourceSpec, open_timeout_s: float = 5.0) -> Callable[[]
         return cap
 
     def open_gstreamer() -> Reader:
-        if "GStreamer:                   YES" not in cv2.getBuildInformation():
+        if not re.search(r"GStreamer:\s+YES", cv2.getBuildInformation()):
             raise SourceError("this OpenCV build has no GStreamer support; install an OpenCV built with GStreamer")
         cap = cv2.VideoCapture(spec.target, cv2.CAP_GSTREAMER)
         if not cap.isOpened():
@@ -461,6 +462,10 @@ class Source:
             yield self._make_frame(index, ts, raw)
 
     # ------------------------------------------------------------------ lifecycle
+
+    def interrupt(self) -> None:
+        """Make :meth:`frames` end soon (safe from a signal handler or another thread)."""
+        self._closed.set()
 
     def close(self) -> None:
         """Stop reading and release the device or file (idempotent)."""
