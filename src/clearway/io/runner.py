@@ -69,18 +69,21 @@ class RunSummary:
 
 
 class _Freshness:
-    """Outputs-group stage: a live frame that is already stale when its result is ready gets the safe stop."""
+    """First outputs-group stage: marks the result fresh for the watchdog (before it is written);
+    a live frame that is already older than ``stale_after_s`` gets the safe stop instead."""
 
     name = "freshness"
 
-    def __init__(self, stale_after_s: float):
-        self.stale_after_s = stale_after_s
+    def __init__(self, runner: Runner, live: bool):
+        self.runner, self.live = runner, live
 
     def __call__(self, result: FrameResult) -> None:
         age = time.monotonic() - result.frame.timestamp
-        if age > self.stale_after_s:
+        if self.live and age > self.runner.stale_after_s:
             result.decision = Decision.safe_stop(f"perception lost: frame is {age:.2f} s old", rule="perception_lost")
             result.extras["stale_s"] = round(age, 3)
+        else:
+            self.runner._fresh(result)
 
 
 class Runner:
@@ -196,9 +199,8 @@ class Runner:
             self.outputs.metadata["source"] = src.name
             if self.outputs.video is not None and self.outputs.video.fps is None:
                 self.outputs.video.fps = src.fps / src.skip if not src.live else src.fps
-        freshness = _Freshness(self.stale_after_s) if src.live else None
-        if freshness is not None:
-            self.pipeline.groups["outputs"].insert(0, freshness)
+        freshness = _Freshness(self, src.live)
+        self.pipeline.groups["outputs"].insert(0, freshness)
         old_handlers = {}
         if self.handle_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -227,8 +229,7 @@ class Runner:
                     self._event("source_error", frame=src.stats.read, message=f"{type(exc).__name__}: {exc}")
                     self._stopped_by = "source_error"
                     break
-                result = self.pipeline.process(frame)
-                self._fresh(result)
+                result = self.pipeline.process(frame)  # the freshness stage feeds the watchdog
                 frames += 1
                 failed += bool(result.errors)
                 if result.decision is not None:
@@ -253,8 +254,7 @@ class Runner:
             bar.close()
             for sig, handler in old_handlers.items():
                 signal.signal(sig, handler)
-            if freshness is not None:
-                self.pipeline.groups["outputs"].remove(freshness)
+            self.pipeline.groups["outputs"].remove(freshness)
         if src.stats.ended_early or (src.stats.error and self._stopped_by == "end"):
             source_errors += 1
             self._event("source_error", frame=src.stats.read, message=src.stats.error or "source ended early")
