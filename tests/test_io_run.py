@@ -178,6 +178,24 @@ def test_model_hang_on_file_triggers_fail_safe(tmp_path):
     assert summary.fail_safe_events >= 1 and summary.stopped_by == "end"
 
 
+def test_fail_safe_is_spoken_through_the_speech_stage(tmp_path):
+    path = write_avi(tmp_path / "v.avi", 6)
+    cfg = load_config(overrides={"source": {"target_width": None}, "pipeline": {"stale_after_s": 0.15}})
+    heard = []
+
+    class Speech:
+        name = "speech"
+
+        def __call__(self, result):
+            heard.append((result.frame.index, round(result.frame.timestamp, 2), result.decision.rule))
+
+    pipe = Pipeline([Sleepy(0.45, on={2})], [build_grid(cfg)], [build_decide(cfg)], [Speech()])
+    run(path, cfg, pipeline=pipe)
+    lost = [h for h in heard if h[2] == "perception_lost"]
+    assert lost and lost[0][0] == 1 and lost[0][1] > 1 / 30  # last fresh frame, clock moved on
+    assert [h[0] for h in heard if h[2] != "perception_lost"] == list(range(6))
+
+
 def test_stale_live_frame_gets_safe_stop(tmp_path):
     cfg = load_config()
     src = Source(lambda: FakeLive(period=0.005), live=True, name="fake", target_width=None)

@@ -8,7 +8,8 @@ Fail-safe behaviour:
   ``"perception_lost"``) when no fresh result arrived for ``pipeline.stale_after_s``
   seconds (source stall, model hang). It logs a ``fail_safe`` record, sends an
   all-blocked STOP grid message on the UDP/serial link, repeats that every
-  ``stale_after_s`` while stale, and logs ``recovered`` when results are fresh again.
+  ``stale_after_s`` while stale, hands the safe stop to the pipeline's ``speech`` stage, and
+  logs ``recovered`` when results are fresh again.
   For live sources a frame older than ``stale_after_s`` when its result is ready
   also gets the safe stop as its decision;
 * a source that raises, or a file that ends before its frame count (truncated),
@@ -20,6 +21,7 @@ Fail-safe behaviour:
 from __future__ import annotations
 
 import collections
+import dataclasses
 import signal
 import threading
 import time
@@ -120,6 +122,7 @@ class Runner:
         self._stale_since: float | None = None
         self._fail_safe_events = 0
         self._signals = 0
+        self._last_frame_obj: Any = None
 
     # ------------------------------------------------------------------ events
 
@@ -168,6 +171,7 @@ class Runner:
                                           rule="perception_lost")
             if first:
                 self._event("fail_safe", decision=decision.to_dict(), stale_s=round(age, 3), last_frame=last_frame)
+                self._speak(decision, age)
                 if self.on_fail_safe is not None:
                     try:
                         self.on_fail_safe(decision)
@@ -177,8 +181,23 @@ class Runner:
                 self.outputs.send_safe_stop(decision, max(last_frame, 0))
             next_repeat = now + self.stale_after_s
 
+    def _speak(self, decision: Decision, age: float) -> None:
+        """Hand the safe stop to the pipeline's speech stage(s), on the clock of the frames they saw."""
+        frame = self._last_frame_obj
+        speakers = [s for s in self.pipeline.groups["outputs"] if getattr(s, "name", "") == "speech"]
+        if frame is None or not speakers:
+            return
+        ts = time.monotonic() if self.source.live else frame.timestamp + age
+        result = FrameResult(frame=dataclasses.replace(frame, timestamp=ts), decision=decision)
+        for stage in speakers:
+            try:
+                stage(result)
+            except Exception:
+                pass
+
     def _fresh(self, result: FrameResult) -> None:
         now = time.monotonic()
+        self._last_frame_obj = result.frame
         with self._lock:
             stale_since = self._stale_since
             self._stale_since = None
