@@ -220,3 +220,34 @@ def test_colour_map_invalid_black():
     v = np.array([[0.0, 1.0], [np.nan, 0.5]], np.float32)
     cmap = ann.colour_map(v)
     assert cmap.shape == (2, 2, 3) and not cmap[1, 0].any() and cmap[0, 1].sum() > cmap[0, 0].sum()
+
+
+def test_serial_link_on_a_pty():
+    import os
+
+    pytest.importorskip("serial")
+    from clearway.io.outputs import SerialSink
+
+    master, slave = os.openpty()
+    sink = SerialSink(os.ttyname(slave), 115200, encode=lambda g, c, a: b"G" + bytes([c]) + g.occupancy.tobytes())
+    stage = OutputsStage(link=sink)
+    stage(rich_result(index=5))
+    data = os.read(master, 1024)
+    assert data[:2] == b"G\x05" and np.frombuffer(data[2:], bool).reshape(6, 8)[2, 1]
+    stage.close()
+    os.close(master)
+    os.close(slave)
+
+
+def test_serial_bad_device():
+    pytest.importorskip("serial")
+    with pytest.raises(OutputError, match="cannot open serial port"):
+        build(load_config(overrides={"output": {"serial": "/dev/does-not-exist"}}))
+
+
+def test_show_without_display_is_ignored(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    stage = build(load_config(overrides={"output": {"show": True}}))
+    assert stage.window is None and "no display" in capsys.readouterr().err
+    stage(rich_result())  # nothing to write, nothing fails

@@ -283,3 +283,14 @@ def test_http_mjpeg_stream_on_loopback_reconnects():
     finally:
         server.shutdown()
         server.server_close()
+
+
+def test_live_stereo_pair_of_cameras():
+    from clearway.io.sources import PairReader
+
+    src = Source(lambda: PairReader(FakeLive(), FakeLive()), live=True, name="cam0+cam1", target_width=80,
+                 stereo_layout="pair")
+    it = src.frames()
+    frames = [next(it) for _ in range(3)]
+    src.close()
+    assert all(f.is_stereo and f.image.shape == f.right.shape == (60, 80, 3) for f in frames)
