@@ -74,6 +74,21 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
 
 
+def _clean(obj: Any) -> Any:
+    """A strictly JSON-valid copy: non-finite floats -> None, unknown objects -> str."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.ndarray, np.generic, Path)):
+        return _clean(_json_default(obj))
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if obj is None or isinstance(obj, (str, int, bool)):
+        return obj
+    return str(obj)
+
+
 # --------------------------------------------------------------------------- sinks
 
 
@@ -85,9 +100,13 @@ class JsonlSink:
         self._fh = open(self.path, "w", encoding="utf-8")  # closed in close()
 
     def write(self, record: dict[str, Any]) -> None:
+        """Write one record as one line and flush. NaN/inf become ``null``, unknown objects their ``str``."""
         if self._fh is None:
             raise OutputError(f"JSONL output {self.path} is closed")
-        line = json.dumps(record, default=_json_default, allow_nan=False, separators=(",", ":"))
+        try:
+            line = json.dumps(record, default=_json_default, allow_nan=False, separators=(",", ":"))
+        except (ValueError, TypeError):  # a stage put NaN or an odd object into extras: keep the record
+            line = json.dumps(_clean(record), allow_nan=False, separators=(",", ":"))
         self._fh.write(line + "\n")
         self._fh.flush()
 

@@ -362,7 +362,8 @@ class Source:
                 index += 1
                 continue
             if not ok or raw is None:
-                if self.frame_count is not None and index < self.frame_count:
+                # containers' frame counts can be estimates: allow a 1 % (>= 2 frames) shortfall
+                if self.frame_count is not None and index < self.frame_count - max(2, self.frame_count // 100):
                     self.stats.ended_early = True
                     self.stats.error = (f"{self.name} ended at frame {index} of {self.frame_count} "
                                         "(file truncated or corrupt)")
