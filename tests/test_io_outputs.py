@@ -90,7 +90,7 @@ def test_jsonl_flushed_per_line(tmp_path):
 
 def test_jsonl_keeps_records_with_nan_or_odd_extras(tmp_path):
     sink = JsonlSink(tmp_path / "log.jsonl")
-    sink.write({"extras": {"x": float("nan"), "arr": np.array([1.0, np.inf]), "obj": object.__new__(Exception)}})
+    sink.write({"extras": {"x": float("nan"), "arr": np.array([1.0, np.inf]), "obj": ValueError("x")}})
     sink.close()
     (rec,) = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert rec["extras"]["x"] is None and rec["extras"]["arr"] == [1.0, None] and isinstance(rec["extras"]["obj"], str)
