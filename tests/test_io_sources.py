@@ -294,3 +294,10 @@ def test_live_stereo_pair_of_cameras():
     frames = [next(it) for _ in range(3)]
     src.close()
     assert all(f.is_stereo and f.image.shape == f.right.shape == (60, 80, 3) for f in frames)
+
+
+@pytest.mark.parametrize("value", ["none", "off", 0])
+def test_target_width_none_keeps_size(value):
+    from clearway.config import load_config
+
+    assert load_config(overrides=[f"source.target_width={value}"]).source.target_width is None

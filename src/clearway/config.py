@@ -15,7 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import ConfigError
 
@@ -40,6 +40,14 @@ class SourceConfig(_Section):
     stereo_layout: Literal["none", "pair", "side_by_side"] = "none"
     reopen: bool = Field(True, description="reopen a live source that fails, with backoff")
     reopen_max_backoff_s: float = Field(5.0, gt=0)
+
+    @field_validator("target_width", mode="before")
+    @classmethod
+    def _no_resize(cls, value: Any) -> Any:
+        """``none``/``off``/``0`` (e.g. ``--set source.target_width=none``) keep the frame size."""
+        if value == 0 or (isinstance(value, str) and value.strip().lower() in ("", "none", "null", "off")):
+            return None
+        return value
 
 
 class DetectorConfig(_Section):
