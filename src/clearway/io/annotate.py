@@ -84,8 +84,11 @@ def box_label(detections: Detections, i: int) -> str:
 def draw_detections(image: np.ndarray, detections: Detections | None,
                     warnings: list[HazardWarning] = ()) -> np.ndarray:
     """Boxes with labels and distances, coloured by warning level or tier."""
+    return _detections_into(as_bgr(image), detections, warnings)
+
+
+def _detections_into(out: np.ndarray, detections: Detections | None, warnings: Any = ()) -> np.ndarray:
     cv2 = _cv2()
-    out = as_bgr(image)
     if detections is None or not len(detections):
         return out
     for i, colour in enumerate(box_colours(detections, list(warnings))):
@@ -97,17 +100,19 @@ def draw_detections(image: np.ndarray, detections: Detections | None,
 
 def draw_grid(image: np.ndarray, grid: ObstacleGrid | None, alpha: float = 0.35) -> np.ndarray:
     """Grid lines over the frame; occupied cells tinted red (cell ``(r, c)`` covers rows ``r*H/rows...``)."""
+    return _grid_into(as_bgr(image), grid, alpha)
+
+
+def _grid_into(out: np.ndarray, grid: ObstacleGrid | None, alpha: float = 0.35) -> np.ndarray:
     cv2 = _cv2()
-    out = as_bgr(image)
     if grid is None:
         return out
     h, w = out.shape[:2]
     ys = [round(r * h / grid.rows) for r in range(grid.rows + 1)]
     xs = [round(c * w / grid.cols) for c in range(grid.cols + 1)]
-    tint = out.copy()
     for r, c in zip(*np.nonzero(grid.occupancy)):
-        cv2.rectangle(tint, (xs[c], ys[r]), (xs[c + 1] - 1, ys[r + 1] - 1), RED, -1)
-    out = cv2.addWeighted(tint, alpha, out, 1 - alpha, 0)
+        roi = out[ys[r]:ys[r + 1], xs[c]:xs[c + 1]]
+        cv2.addWeighted(roi, 1 - alpha, np.full_like(roi, RED), alpha, 0, dst=roi)
     for y in ys[1:-1]:
         cv2.line(out, (0, y), (w - 1, y), WHITE, 1)
     for x in xs[1:-1]:
@@ -135,29 +140,39 @@ def colour_map(values: np.ndarray, valid: np.ndarray | None = None, lo: float | 
 def draw_inset(image: np.ndarray, depth: DepthMap | None = None, disparity: Disparity | None = None,
                mode: str = "auto", fraction: float = 0.3) -> np.ndarray:
     """Put a depth (nearness) or disparity colour map, ``fraction`` of the width, in the top-right corner."""
+    return _inset_into(as_bgr(image), depth, disparity, mode, fraction)
+
+
+def _inset_into(out: np.ndarray, depth: DepthMap | None, disparity: Disparity | None, mode: str = "auto",
+                fraction: float = 0.3) -> np.ndarray:
     cv2 = _cv2()
-    out = as_bgr(image)
     if mode == "none":
         return out
     if mode in ("auto", "depth") and depth is not None:
-        cmap = colour_map(depth.nearness, lo=0.0, hi=1.0)
+        values, valid, lo, hi = depth.nearness, None, 0.0, 1.0
     elif mode in ("auto", "disparity") and disparity is not None:
-        cmap = colour_map(disparity.values, disparity.valid)
+        values, valid, lo, hi = disparity.values, disparity.valid, None, None
     else:
         return out
     h, w = out.shape[:2]
     iw = max(8, int(w * fraction))
-    ih = max(8, round(cmap.shape[0] * iw / cmap.shape[1]))
-    ih = min(ih, h)
-    out[:ih, w - iw:] = cv2.resize(cmap, (iw, ih), interpolation=cv2.INTER_NEAREST)
+    ih = min(h, max(8, round(values.shape[0] * iw / values.shape[1])))
+    # shrink first (nearest: no mixing of valid and invalid pixels), then colour only the inset's pixels
+    small = cv2.resize(values, (iw, ih), interpolation=cv2.INTER_NEAREST)
+    if valid is not None:
+        valid = cv2.resize(valid.astype(np.uint8), (iw, ih), interpolation=cv2.INTER_NEAREST).astype(bool)
+    out[:ih, w - iw:] = colour_map(small, valid, lo, hi)
     cv2.rectangle(out, (w - iw, 0), (w - 1, ih - 1), WHITE, 1)
     return out
 
 
 def draw_decision(image: np.ndarray, decision: Any) -> np.ndarray:
     """The decision's action and message in a bar along the bottom, coloured by severity."""
+    return _decision_into(as_bgr(image), decision)
+
+
+def _decision_into(out: np.ndarray, decision: Any) -> np.ndarray:
     cv2 = _cv2()
-    out = as_bgr(image)
     if decision is None:
         return out
     h, w = out.shape[:2]
@@ -168,7 +183,10 @@ def draw_decision(image: np.ndarray, decision: Any) -> np.ndarray:
 
 
 def draw_fps(image: np.ndarray, fps: float | None) -> np.ndarray:
-    out = as_bgr(image)
+    return _fps_into(as_bgr(image), fps)
+
+
+def _fps_into(out: np.ndarray, fps: float | None) -> np.ndarray:
     if fps is not None and math.isfinite(fps):
         _text(out, f"{fps:.1f} FPS", (6, 18), WHITE, 0.5)
     return out
@@ -176,8 +194,9 @@ def draw_fps(image: np.ndarray, fps: float | None) -> np.ndarray:
 
 def annotate(result: FrameResult, fps: float | None = None, inset: str = "auto") -> np.ndarray:
     """The full overlay of one result: grid, boxes, inset, decision and FPS (a new BGR image)."""
-    out = draw_grid(result.frame.image, result.grid)
-    out = draw_detections(out, result.detections, result.warnings)
-    out = draw_inset(out, result.depth, result.disparity, inset)
-    out = draw_decision(out, result.decision)
-    return draw_fps(out, fps)
+    out = as_bgr(result.frame.image)  # the only copy; everything below draws into it
+    _grid_into(out, result.grid)
+    _detections_into(out, result.detections, result.warnings)
+    _inset_into(out, result.depth, result.disparity, inset)
+    _decision_into(out, result.decision)
+    return _fps_into(out, fps)
