@@ -225,6 +225,7 @@ def test_live_reopens_with_backoff_and_records_gap():
     assert counter["opens"] >= 3 and src.stats.reopens >= 2
     gap = src.stats.gaps[0]
     assert "camera unplugged" in gap["reason"] and gap["duration_s"] >= 0.05 and gap["attempts"] == 1
+    assert src.stats.gaps[1]["duration_s"] >= 0.1  # failing again at once: the backoff grew
     assert events[0]["kind"] == "source_gap"
 
 

@@ -270,7 +270,8 @@ class Source:
         live: read on a background thread with latest-frame semantics and reopen on failure.
         name: shown in logs and ``Frame.source``.
         target_width, skip, grayscale, stereo_layout: pre-processing, as in :class:`~clearway.config.SourceConfig`.
-        reopen, max_backoff_s: reopen a failing live source, waiting 0.05 s doubling up to ``max_backoff_s``.
+        reopen, max_backoff_s: reopen a failing live source, waiting 0.05 s doubling up to ``max_backoff_s``
+            (the doubling carries over reopens until the source has run for 5 s).
         fps: media frame rate for file timestamps (read from the file when known).
         on_event: called with a dict for a gap or a reopen (from the reader thread).
     """
@@ -303,6 +304,8 @@ class Source:
         self._finished = False
         self._thread: threading.Thread | None = None
         self._t0 = time.monotonic()
+        self._next_delay = 0.05
+        self._reopened_at = self._t0
 
     def _reader_prop(self, attr: str, cv_prop: int) -> float | None:
         reader = self._reader
@@ -399,7 +402,7 @@ class Source:
         if not self.reopen:
             self.stats.error = reason
             return False
-        delay, attempts = 0.05, 0
+        delay, attempts = self._next_delay, 0
         while not self._closed.is_set():
             if self._closed.wait(delay):
                 break
@@ -411,6 +414,9 @@ class Source:
                 continue
             gap = {"start_s": round(start - self._t0, 3), "duration_s": round(time.monotonic() - start, 3),
                    "reason": reason, "attempts": attempts}
+            # a source that keeps failing right after reopening waits longer each time (no log flood)
+            self._next_delay = min(delay * 2, self.max_backoff_s)
+            self._reopened_at = time.monotonic()
             self.stats.reopens += 1
             self.stats.gaps.append(gap)
             self._emit({"kind": "source_gap", **gap})
@@ -431,6 +437,8 @@ class Source:
                         break
                     continue
                 self.stats.read += 1
+                if self._next_delay > 0.05 and time.monotonic() - self._reopened_at > 5.0:
+                    self._next_delay = 0.05  # stable again for 5 s: start the backoff afresh
                 i = index
                 index += 1
                 if i % self.skip:
