@@ -1,6 +1,7 @@
 import pytest
 
 from clearway.io import benchmarks
+
 from conftest import shared_path
 
 

@@ -18,9 +18,10 @@ from clearway.io.runner import Runner, run
 from clearway.io.sources import Source
 from clearway.pipeline import Pipeline
 from clearway.types import Action
-from conftest import shared_path
 from io_standins import Failing, FakeSource, Sleepy, build_decide, build_grid, standin_toml
 from test_io_sources import FakeLive, write_avi
+
+from conftest import shared_path
 
 TESTS = Path(__file__).parent
 VIDEO = ("data", "video", "shakib75bd_test_video2.mp4")

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from clearway.config import SourceConfig
 from clearway.errors import SourceError
 from clearway.io.sources import Source, open_source, parse_spec, resize_to_width, split_side_by_side
+
 from conftest import shared_path
 
 
