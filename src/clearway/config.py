@@ -15,7 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import ConfigError
 
@@ -40,6 +40,14 @@ class SourceConfig(_Section):
     stereo_layout: Literal["none", "pair", "side_by_side"] = "none"
     reopen: bool = Field(True, description="reopen a live source that fails, with backoff")
     reopen_max_backoff_s: float = Field(5.0, gt=0)
+
+    @field_validator("target_width", mode="before")
+    @classmethod
+    def _no_resize(cls, value: Any) -> Any:
+        """``none``/``off``/``0`` (e.g. ``--set source.target_width=none``) keep the frame size."""
+        if value == 0 or (isinstance(value, str) and value.strip().lower() in ("", "none", "null", "off")):
+            return None
+        return value
 
 
 class DetectorConfig(_Section):
@@ -231,6 +239,8 @@ class OutputConfig(_Section):
     baudrate: int = 115200
     show: bool = False
     inset: Literal["auto", "depth", "disparity", "none"] = "auto"
+    video_fps: float | None = Field(None, gt=0, description="frame rate of the annotated video; None = the source's")
+    video_codec: str = Field("mp4v", min_length=4, max_length=4, description="FourCC of the annotated video")
 
 
 class StageSpec(_Section):
@@ -244,6 +254,7 @@ class StageSpec(_Section):
 class PipelineConfig(_Section):
     concurrent: bool = Field(True, description="run detection and depth concurrently")
     stale_after_s: float = Field(1.0, gt=0, description="safe stop when perception is older than this")
+    max_frames: int | None = Field(None, ge=1, description="stop the run after this many processed frames")
     extra_stages: list[StageSpec] = Field(default_factory=list)
 
 
