@@ -49,7 +49,7 @@ def grid_factory(config: Config) -> Pipeline:
     return Pipeline(mapping=[FunctionStage("grid", grid)])
 
 
-def render(result):
+def render(result, fps=None):
     out = result.frame.image.copy()
     out[0, 0] = 255
     return out

@@ -148,7 +148,7 @@ def upload_mode(config_json: str, speech: BrowserSpeech) -> None:
             st.error(f"Unsupported or corrupt image file: {up.name}")
             return
         pipeline.reset()
-        result = pipeline.process(Frame(image, index=0, source=up.name))
+        result = pipeline.process(Frame(render.prepare(image, pipeline.config.source), index=0, source=up.name))
         show_result(result, render.annotated(result), speech)
         return
     with tempfile.NamedTemporaryFile(suffix="." + suffix) as tmp:
@@ -167,7 +167,8 @@ def upload_mode(config_json: str, speech: BrowserSpeech) -> None:
             ok, image = cap.read()
             if not ok:
                 break
-            r = pipeline.process(Frame(image, index=len(results), timestamp=len(results) / fps, source=up.name))
+            r = pipeline.process(Frame(render.prepare(image, pipeline.config.source), index=len(results),
+                                       timestamp=len(results) / fps, source=up.name))
             results.append(r)
             frames.append(render.annotated(r))
             bar.progress(min(1.0, len(results) / max(total, 1)), text=f"frame {len(results)}")
@@ -193,7 +194,9 @@ def live_mode(config, config_json: str, speech: BrowserSpeech, loopback: str) ->
     proc: LiveProcessor | None = st.session_state.get("live_processor")
     if proc is None:
         try:
-            proc = LiveProcessor(config, render.annotated, pipeline_factory=Pipeline.from_config)
+            proc = LiveProcessor(config, render.annotated,
+                                 pipeline_factory=Pipeline.from_config,
+                                 prepare=lambda img, cfg: render.prepare(img, cfg.source))
         except ClearwayError as exc:
             st.error(f"Cannot start the pipeline: {exc}")
             return

@@ -23,7 +23,7 @@ from ..config import Config
 from ..pipeline import Pipeline
 from ..types import Frame, FrameResult
 
-Render = Callable[[FrameResult], np.ndarray]
+Render = Callable[[FrameResult, float | None], np.ndarray]
 
 
 @dataclass
@@ -44,13 +44,16 @@ class LiveProcessor:
 
     Args:
         config: the pipeline config (rebuilt with :meth:`update_config`).
-        render: ``FrameResult -> BGR image`` drawing the overlay (annotated frame).
+        render: ``(result, fps) -> BGR image`` drawing the overlay (annotated frame).
         pipeline_factory: builds a pipeline from a config (default ``Pipeline.from_config``).
+        prepare: ``(image, config) -> image`` run before the pipeline (resize / grayscale).
     """
 
     def __init__(self, config: Config, render: Render,
-                 pipeline_factory: Callable[[Config], Pipeline] = Pipeline.from_config):
+                 pipeline_factory: Callable[[Config], Pipeline] = Pipeline.from_config,
+                 prepare: Callable[[np.ndarray, Config], np.ndarray] | None = None):
         self._factory = pipeline_factory
+        self._prepare = prepare
         self._render = render
         self._cond = threading.Condition()
         self._slot: tuple[int, float, np.ndarray] | None = None
@@ -116,8 +119,10 @@ class LiveProcessor:
 
     def _process(self, index: int, t_received: float, image: np.ndarray) -> None:
         try:
+            if self._prepare is not None:
+                image = self._prepare(image, self.config)
             result = self._pipeline.process(Frame(image, index=index, timestamp=t_received, source="webrtc"))
-            output = self._render(result)
+            output = self._render(result, self.stats.fps or None)
         except Exception as exc:
             self.stats.failed += 1
             self.stats.last_error = f"{type(exc).__name__}: {exc}"

@@ -1,32 +1,28 @@
-"""What the web page shows of a :class:`~clearway.types.FrameResult` (pure functions)."""
+"""What the web page shows of a :class:`~clearway.types.FrameResult`.
+
+Drawing is ``clearway.io.annotate`` (the same overlay as ``clearway run``'s video);
+this module adds the page's text forms and the frame preparation of the sources.
+"""
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
+from ..config import SourceConfig
+from ..io.annotate import annotate, colour_map
+from ..io.sources import resize_to_width, to_gray
 from ..types import FrameResult, ObstacleGrid
 
 
-def annotated(result: FrameResult) -> np.ndarray:
-    """The frame with boxes, zones, the grid and the decision drawn on it (BGR)."""
-    img = result.frame.image
-    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
-    h, w = img.shape[:2]
-    if result.grid is not None:
-        g = result.grid
-        for r in range(g.rows):
-            for c in range(g.cols):
-                if g.occupancy[r, c]:
-                    x0, y0 = int(c * w / g.cols), int(r * h / g.rows)
-                    x1, y1 = int((c + 1) * w / g.cols), int((r + 1) * h / g.rows)
-                    cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 255), 1)
-    if result.detections is not None:
-        for (x1, y1, x2, y2), name in zip(result.detections.xyxy.astype(int), result.detections.class_name):
-            cv2.rectangle(img, (x1, y1), (x2, y2), (0, 200, 0), 2)
-            cv2.putText(img, str(name), (x1, max(12, y1 - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 200, 0), 1)
-    cv2.putText(img, decision_text(result), (8, h - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
-    return img
+def prepare(image: np.ndarray, source: SourceConfig) -> np.ndarray:
+    """Resize to the target width (bicubic, aspect kept) and convert to gray, as ``clearway run``'s sources do."""
+    image = resize_to_width(image, source.target_width)
+    return to_gray(image) if source.grayscale else image
+
+
+def annotated(result: FrameResult, fps: float | None = None) -> np.ndarray:
+    """The frame with boxes (by tier / warning), the grid, the depth/disparity inset and the decision (BGR)."""
+    return annotate(result, fps=fps)
 
 
 def decision_text(result: FrameResult) -> str:
@@ -40,14 +36,9 @@ def grid_text(grid: ObstacleGrid) -> str:
 
 
 def dense_map(result: FrameResult) -> np.ndarray | None:
-    """A colour map of the disparity or depth nearness, if the frame has one."""
+    """A colour map of the disparity or the depth nearness (bright = near), if the frame has one."""
     if result.disparity is not None:
-        d = result.disparity
-        v = np.where(d.valid, d.values, 0)
-        top = float(v.max()) or 1.0
-        img = cv2.applyColorMap((v / top * 255).astype(np.uint8), cv2.COLORMAP_JET)
-        img[~d.valid] = 0
-        return img
+        return colour_map(result.disparity.values, result.disparity.valid)
     if result.depth is not None:
-        return cv2.applyColorMap((result.depth.nearness * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
+        return colour_map(result.depth.nearness, None, 0.0, 1.0)
     return None
