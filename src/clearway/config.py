@@ -113,8 +113,11 @@ class FusionConfig(_Section):
 
 
 class GridConfig(_Section):
-    """The obstacle matrix (seed 000 §III-C/D)."""
+    """The obstacle matrix (seed 000 §III-C/D); see ``docs/grid.md``."""
 
+    enabled: bool = Field(True, description="build the grid stage")
+    source: Literal["auto", "obstacle_map", "score_map", "boxes"] = Field(
+        "auto", description="auto = obstacle_map if present, else score_map, else detection boxes")
     rows: int = Field(6, ge=1, le=64)
     cols: int = Field(8, ge=1, le=64)
     min_overlap: float = Field(0.0, ge=0, le=1, description="min fraction of a cell a box must cover")
@@ -126,6 +129,10 @@ class GridConfig(_Section):
     max_range_m: float | None = Field(None, gt=0, description="only obstacles nearer than this are marked")
     smoothing_n: int = Field(5, ge=1, description="majority-vote window (seed 000 N = 5)")
     direction: bool = True
+    direction_rows: int | None = Field(None, ge=1, le=64, description="near-field rows; None = ceil(rows/2)")
+    direction_corridor: int | None = Field(None, ge=1, le=64, description="corridor width; None = round(cols/4)")
+    direction_forward_cost: float = Field(0.2, ge=0, le=1, description="FORWARD when centre cost <= this")
+    direction_stop_cost: float = Field(0.5, ge=0, le=1, description="STOP when no side corridor costs <= this")
 
 
 class ReasoningConfig(_Section):

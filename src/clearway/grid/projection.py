@@ -1,0 +1,312 @@
+"""Project model outputs onto a ``rows x cols`` obstacle matrix (seed 000 §III-C).
+
+Conventions: boxes are ``x1, y1, x2, y2`` in **frame pixels** (continuous coordinates,
+pixel ``i`` spans ``[i, i + 1)``); ``image_size`` is ``(width, height)`` in pixels; grids
+are row-major bool arrays, row 0 at the top. Cell ``(r, c)`` spans
+``[c*W/cols, (c+1)*W/cols) x [r*H/rows, (r+1)*H/rows)`` (:class:`~clearway.types.ObstacleGrid`).
+
+Rules
+-----
+* **Boxes**: a cell is 1 when a box overlaps it with positive area (the seed's rule).
+  With ``min_overlap = f > 0`` a single box must cover at least ``f`` of the cell's area.
+  Boxes are clipped to the frame; zero-area boxes are ignored; NaN / infinite /
+  inverted boxes raise :class:`~clearway.errors.InputError`.
+* **Dense maps** (a FOMO score map of any ``h x w`` or a frame-resolution obstacle /
+  nearness map): map pixel ``i`` belongs to every cell its area overlaps (so maps whose
+  size does not divide the grid are handled exactly); ``mean`` and ``share`` are
+  area-weighted, ``max`` / ``min`` take every overlapping pixel.
+* **Distances**: per-cell ``nearest_m`` is the minimum metric distance of the obstacle
+  evidence inside the cell (``NaN`` = none or unknown). Range masking drops obstacles whose
+  known distance exceeds ``max_range_m``; unknown distances are kept (fail-safe).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import InputError
+
+MAX_CELLS = 64
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def check_grid_size(rows: int, cols: int) -> tuple[int, int]:
+    """Validate ``rows x cols`` (integers in ``1..64``)."""
+    for name, v in (("rows", rows), ("cols", cols)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise InputError(f"grid {name} must be an integer, got {v!r}")
+        if not 1 <= int(v) <= MAX_CELLS:
+            raise InputError(f"grid {name} must be in 1..{MAX_CELLS}, got {v}")
+    return int(rows), int(cols)
+
+
+def check_image_size(image_size: tuple[float, float]) -> tuple[float, float]:
+    """Validate ``(width, height)`` in pixels (finite, > 0)."""
+    try:
+        w, h = (float(v) for v in image_size)
+    except (TypeError, ValueError):
+        raise InputError(f"image_size must be (width, height), got {image_size!r}") from None
+    if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
+        raise InputError(f"image_size must be positive (width, height), got {image_size!r}")
+    return w, h
+
+
+def _as_boxes(xyxy: np.ndarray) -> np.ndarray:
+    b = np.asarray(xyxy)
+    if b.dtype != np.float32 and b.dtype != np.float64:
+        if not np.issubdtype(b.dtype, np.number):
+            raise InputError(f"boxes must be numeric, got dtype {b.dtype}")
+        b = b.astype(np.float64)
+    if b.ndim != 2 or b.shape[1] != 4:
+        if b.size == 0:
+            return np.zeros((0, 4), np.float64)
+        raise InputError(f"boxes must have shape (N, 4) x1, y1, x2, y2; got {b.shape}")
+    return b
+
+
+def _diagnose(b: np.ndarray) -> np.ndarray:
+    """Raise for NaN/inf/inverted boxes; return the boxes with zero area removed."""
+    b64 = b.astype(np.float64)
+    if not np.isfinite(b64).all():
+        bad = int(np.flatnonzero(~np.isfinite(b64).all(axis=1))[0])
+        raise InputError(f"box {bad} has NaN or infinite coordinates: {b64[bad].tolist()}")
+    inverted = (b64[:, 2] < b64[:, 0]) | (b64[:, 3] < b64[:, 1])
+    if inverted.any():
+        bad = int(np.flatnonzero(inverted)[0])
+        raise InputError(f"box {bad} is inverted (x2 < x1 or y2 < y1): {b64[bad].tolist()}")
+    keep = (b64[:, 2] > b64[:, 0]) & (b64[:, 3] > b64[:, 1])
+    return b[keep]
+
+
+def cell_edges(size: float, n: int) -> np.ndarray:
+    """The ``n + 1`` cell boundaries ``k * size / n`` (pixels), float64."""
+    return np.arange(n + 1, dtype=np.float64) * size / n
+
+
+# --------------------------------------------------------------------------- boxes
+
+
+@lru_cache(maxsize=64)
+def _tables(w: float, h: float, rows: int, cols: int, dtype: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Matrices of the vectorised overlap test (see :func:`_box_masks`)."""
+    k = max(rows, cols) + 1  # one spare slot carries the validity flag
+    ex, ey = cell_edges(w, cols), cell_edges(h, rows)
+    m = np.zeros((4, 4 * k))
+    t = np.full(4 * k, -np.inf)  # padding: "x < -inf" is always False
+    # block 0: x1 < e[c+1] | block 1: y1 < f[r+1] | block 2: -x2 < -e[c] | block 3: -y2 < -f[r]
+    m[0, 0:cols], t[0:cols] = 1, ex[1:]
+    m[1, k:k + rows], t[k:k + rows] = 1, ey[1:]
+    m[2, 2 * k:2 * k + cols], t[2 * k:2 * k + cols] = -1, -ex[:-1]
+    m[3, 3 * k:3 * k + rows], t[3 * k:3 * k + rows] = -1, -ey[:-1]
+    # validity slot k-1 of the column half: (x1 - x2 < 0) & (y1 - y2 < 0); false for NaN/inf too
+    m[0, k - 1], m[2, k - 1], t[k - 1] = 1, -1, 0.0
+    m[1, 3 * k - 1], m[3, 3 * k - 1], t[3 * k - 1] = 1, -1, 0.0
+    m = m.astype(dtype)
+    m.setflags(write=False)
+    t.setflags(write=False)
+    return m, t, k
+
+
+def _box_masks(b: np.ndarray, w: float, h: float, rows: int, cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-box column and row overlap masks ``C (N, k)`` and ``R (N, k)`` (padded to ``k``).
+
+    One matmul lays out the signed coordinates, one comparison tests every cell edge,
+    one AND joins the two sides of each interval. ``C[:, k-1]`` is the validity flag.
+    """
+    m, t, k = _tables(w, h, rows, cols, "float32" if b.dtype == np.float32 else "float64")
+    lt = np.less(b @ m, t)
+    cr = lt[:, : 2 * k] & lt[:, 2 * k:]
+    return cr[:, :k], cr[:, k:]
+
+
+def _valid_boxes(b: np.ndarray, w: float, h: float, rows: int, cols: int):
+    """``(boxes, C, R)`` with zero-area boxes removed; raises on NaN/inf/inverted boxes."""
+    c, r = _box_masks(b, w, h, rows, cols)
+    k = c.shape[1]
+    if b"\x00" in c[:, k - 1].tobytes():  # some box is not a finite, positive-area box
+        b = _diagnose(b)
+        c, r = _box_masks(b, w, h, rows, cols)
+    return b, c, r
+
+
+def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int = 6, cols: int = 8,
+                  min_overlap: float = 0.0) -> np.ndarray:
+    """Obstacle matrix of boxes: ``rows x cols`` bool, True where a box overlaps the cell.
+
+    Args:
+        xyxy: ``(N, 4)`` boxes in pixels of the frame of size ``image_size = (W, H)``.
+        min_overlap: fraction of the cell's area one box must cover (0 = any positive overlap).
+    """
+    rows, cols = check_grid_size(rows, cols)
+    w, h = check_image_size(image_size)
+    b = _as_boxes(xyxy)
+    if not 0.0 <= min_overlap <= 1.0:
+        raise InputError(f"min_overlap must be in [0, 1], got {min_overlap}")
+    if len(b) == 0:
+        return np.zeros((rows, cols), bool)
+    b, c, r = _valid_boxes(b, w, h, rows, cols)
+    if min_overlap > 0:
+        return coverage(b, (w, h), rows, cols) >= min_overlap
+    return (r.T @ c)[:rows, :cols]
+
+
+def coverage(xyxy: np.ndarray, image_size: tuple[float, float], rows: int, cols: int) -> np.ndarray:
+    """Largest fraction of each cell's area covered by a single box, ``rows x cols`` float64."""
+    w, h = image_size
+    b = _as_boxes(xyxy).astype(np.float64)
+    if len(b) == 0:
+        return np.zeros((rows, cols))
+    ex, ey = cell_edges(w, cols), cell_edges(h, rows)
+    ox = np.clip(np.minimum(b[:, 2:3], ex[1:]) - np.maximum(b[:, 0:1], ex[:-1]), 0, None)  # (N, cols)
+    oy = np.clip(np.minimum(b[:, 3:4], ey[1:]) - np.maximum(b[:, 1:2], ey[:-1]), 0, None)  # (N, rows)
+    area = (w / cols) * (h / rows)
+    return ((oy[:, :, None] * ox[:, None, :]) / area).max(axis=0)
+
+
+def boxes_nearest(xyxy: np.ndarray, distance_m: np.ndarray, image_size: tuple[float, float],
+                  rows: int, cols: int) -> np.ndarray:
+    """Per cell, the smallest known ``distance_m`` of the boxes overlapping it (``NaN`` = none)."""
+    rows, cols = check_grid_size(rows, cols)
+    w, h = check_image_size(image_size)
+    b = _as_boxes(xyxy)
+    d = np.asarray(distance_m, np.float64).reshape(-1)
+    if len(d) != len(b):
+        raise InputError(f"distance_m has {len(d)} entries for {len(b)} boxes")
+    out = np.full((rows, cols), np.nan, np.float32)
+    if len(b) == 0:
+        return out
+    c, r = _box_masks(b, w, h, rows, cols)
+    cells = r[:, :rows, None] & c[:, None, :cols]  # (N, rows, cols)
+    dd = np.where(np.isfinite(d), d, np.inf)[:, None, None]
+    near = np.where(cells, dd, np.inf).min(axis=0)
+    out[np.isfinite(near)] = near[np.isfinite(near)]
+    return out
+
+
+def boxes_mask(xyxy: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """``H x W`` bool raster of the union of boxes (pixels a box overlaps with positive area)."""
+    hgt, wid = int(shape[0]), int(shape[1])
+    b = _as_boxes(xyxy)
+    if len(b) == 0:
+        return np.zeros((hgt, wid), bool)
+    b = _diagnose(b).astype(np.float64)
+    px, py = np.arange(wid), np.arange(hgt)
+    cm = (px[None] < b[:, 2:3]) & (px[None] + 1 > b[:, 0:1])  # (N, W)
+    rm = (py[None] < b[:, 3:4]) & (py[None] + 1 > b[:, 1:2])  # (N, H)
+    return rm.T @ cm
+
+
+# --------------------------------------------------------------------------- dense maps
+
+
+def _check_map(a: np.ndarray, name: str) -> np.ndarray:
+    a = np.asarray(a)
+    if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
+        raise InputError(f"{name} must be a non-empty 2-D (h x w) array, got shape {a.shape}")
+    if not np.issubdtype(a.dtype, np.number) and a.dtype != bool:
+        raise InputError(f"{name} must be numeric, got dtype {a.dtype}")
+    a = a.astype(np.float32, copy=False)
+    if not np.isfinite(a).all():
+        raise InputError(f"{name} contains NaN or infinite values")
+    return a
+
+
+def _pixel_ranges(n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels ``[lo, hi)`` whose span overlaps each of ``k`` cells over ``n`` pixels."""
+    cell = np.arange(k, dtype=np.int64)
+    return (cell * n) // k, -((-(cell + 1) * n) // k)
+
+
+def _weights(n: int, k: int) -> np.ndarray:
+    """``k x n`` overlap lengths of pixel spans with cell spans, rows normalised to sum 1."""
+    e = np.arange(k + 1, dtype=np.float64) * n / k
+    p = np.arange(n + 1, dtype=np.float64)
+    wgt = np.clip(np.minimum(e[1:, None], p[None, 1:]) - np.maximum(e[:-1, None], p[None, :-1]), 0, None)
+    return wgt / wgt.sum(axis=1, keepdims=True)
+
+
+def _reduce_axis0(a: np.ndarray, k: int, ufunc: np.ufunc, identity: float) -> np.ndarray:
+    lo, hi = _pixel_ranges(a.shape[0], k)
+    bounds = np.unique(np.concatenate([lo, hi]))
+    seg = ufunc.reduceat(a, bounds[:-1], axis=0)  # elementary segments (a partition)
+    j = np.arange(len(bounds) - 1)
+    s0, s1 = np.searchsorted(bounds, lo), np.searchsorted(bounds, hi)
+    member = (j[None] >= s0[:, None]) & (j[None] < s1[:, None])  # (k, nseg)
+    return ufunc.reduce(np.where(member[:, :, None], seg[None], identity), axis=1)
+
+
+def block_reduce(a: np.ndarray, rows: int, cols: int, how: str) -> np.ndarray:
+    """Reduce an ``h x w`` map to ``rows x cols``: ``"max"``/``"min"`` over overlapping pixels,
+    ``"mean"`` area-weighted."""
+    a = np.asarray(a, np.float32)
+    if how == "mean":
+        return (_weights(a.shape[0], rows) @ a.astype(np.float64) @ _weights(a.shape[1], cols).T).astype(np.float32)
+    ufunc, ident = {"max": (np.maximum, -np.inf), "min": (np.minimum, np.inf)}[how]
+    return _reduce_axis0(_reduce_axis0(a, rows, ufunc, ident).T, cols, ufunc, ident).T
+
+
+def project_score_map(score_map: np.ndarray, rows: int = 6, cols: int = 8, threshold: float = 0.5,
+                      reduce: str = "max") -> np.ndarray:
+    """Obstacle matrix of a dense score map (FOMO-style, any ``h x w`` covering the frame).
+
+    A cell is 1 when the ``max`` (or area-weighted ``mean``) of the scores inside it is
+    ``>= threshold``.
+    """
+    rows, cols = check_grid_size(rows, cols)
+    a = _check_map(score_map, "score_map")
+    if reduce not in ("max", "mean"):
+        raise InputError(f"score reduce must be 'max' or 'mean', got {reduce!r}")
+    return block_reduce(a, rows, cols, reduce) >= threshold
+
+
+def project_dense(obstacle_map: np.ndarray, rows: int = 6, cols: int = 8, threshold: float = 0.5,
+                  mode: str = "share", share: float = 0.1, valid: np.ndarray | None = None) -> np.ndarray:
+    """Obstacle matrix of a dense obstacle-likelihood or nearness map (values in ``[0, 1]``).
+
+    ``mode="share"``: cell = 1 when the area share of pixels ``>= threshold`` is positive and
+    ``>= share``. ``mode="mean"``: cell = 1 when the area-weighted mean is ``>= threshold``.
+    ``valid`` (optional ``h x w`` bool) removes pixels from the obstacle evidence (range mask).
+    """
+    rows, cols = check_grid_size(rows, cols)
+    a = _check_map(obstacle_map, "obstacle map")
+    if valid is not None and np.shape(valid) != a.shape:
+        raise InputError(f"valid mask has shape {np.shape(valid)}, expected {a.shape}")
+    if mode == "share":
+        hit = a >= threshold
+        if valid is not None:
+            hit &= valid
+        s = block_reduce(hit.astype(np.float32), rows, cols, "mean")
+        return (s > 0) & (s >= share)
+    if mode == "mean":
+        if valid is not None:
+            a = np.where(valid, a, 0.0)
+        return block_reduce(a, rows, cols, "mean") >= threshold
+    raise InputError(f"dense mode must be 'share' or 'mean', got {mode!r}")
+
+
+def cell_nearest(metric_m: np.ndarray, mask: np.ndarray | None, rows: int, cols: int) -> np.ndarray:
+    """Per cell, the smallest finite positive metric depth over the pixels in ``mask`` (``NaN`` = none)."""
+    rows, cols = check_grid_size(rows, cols)
+    d = np.asarray(metric_m, np.float32)
+    if d.ndim != 2 or d.size == 0:
+        raise InputError(f"metric depth must be a non-empty 2-D array, got shape {d.shape}")
+    ok = np.isfinite(d) & (d > 0)
+    if mask is not None:
+        if np.shape(mask) != d.shape:
+            raise InputError(f"mask has shape {np.shape(mask)}, expected {d.shape}")
+        ok &= np.asarray(mask, bool)
+    near = block_reduce(np.where(ok, d, np.inf), rows, cols, "min")
+    near[~np.isfinite(near)] = np.nan
+    return near.astype(np.float32)
+
+
+def upsample_cells(cells: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Nearest-neighbour upsampling of an ``h x w`` map to frame ``shape`` (pixel centres)."""
+    h, w = cells.shape
+    ri = ((np.arange(shape[0]) + 0.5) * h / shape[0]).astype(np.int64)
+    ci = ((np.arange(shape[1]) + 0.5) * w / shape[1]).astype(np.int64)
+    return cells[np.minimum(ri, h - 1)[:, None], np.minimum(ci, w - 1)[None, :]]
