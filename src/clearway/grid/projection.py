@@ -92,7 +92,9 @@ def cell_edges(size: float, n: int) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def _tables(w: float, h: float, rows: int, cols: int, dtype: str) -> tuple[np.ndarray, np.ndarray, int]:
-    """Matrices of the vectorised overlap test (see :func:`_box_masks`)."""
+    """Matrices of the vectorised overlap test (see :func:`_box_masks`); validates the sizes."""
+    rows, cols = check_grid_size(rows, cols)
+    w, h = check_image_size((w, h))
     k = max(rows, cols) + 1  # one spare slot carries the validity flag
     ex, ey = cell_edges(w, cols), cell_edges(h, rows)
     m = np.zeros((4, 4 * k))
@@ -111,13 +113,24 @@ def _tables(w: float, h: float, rows: int, cols: int, dtype: str) -> tuple[np.nd
     return m, t, k
 
 
+def _lookup(b: np.ndarray, image_size: tuple[float, float], rows: int, cols: int):
+    dtype = "f" if b.dtype.char == "f" else "d"
+    try:
+        w, h = image_size
+        return _tables(w, h, rows, cols, dtype)
+    except (TypeError, ValueError):  # unhashable or not a pair: validate for a clear message
+        check_grid_size(rows, cols)
+        w, h = check_image_size(image_size)
+        return _tables(w, h, rows, cols, dtype)
+
+
 def _box_masks(b: np.ndarray, w: float, h: float, rows: int, cols: int) -> tuple[np.ndarray, np.ndarray]:
     """Per-box column and row overlap masks ``C (N, k)`` and ``R (N, k)`` (padded to ``k``).
 
     One matmul lays out the signed coordinates, one comparison tests every cell edge,
     one AND joins the two sides of each interval. ``C[:, k-1]`` is the validity flag.
     """
-    m, t, k = _tables(w, h, rows, cols, "float32" if b.dtype == np.float32 else "float64")
+    m, t, k = _lookup(b, (w, h), rows, cols)
     lt = np.less(b @ m, t)
     cr = lt[:, : 2 * k] & lt[:, 2 * k:]
     return cr[:, :k], cr[:, k:]
@@ -141,16 +154,23 @@ def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int =
         xyxy: ``(N, 4)`` boxes in pixels of the frame of size ``image_size = (W, H)``.
         min_overlap: fraction of the cell's area one box must cover (0 = any positive overlap).
     """
-    rows, cols = check_grid_size(rows, cols)
-    w, h = check_image_size(image_size)
-    b = _as_boxes(xyxy)
-    if not 0.0 <= min_overlap <= 1.0:
+    b = xyxy if type(xyxy) is np.ndarray else np.asarray(xyxy)
+    if b.dtype.char not in "fd" or b.ndim != 2 or b.shape[1] != 4:
+        b = _as_boxes(b)
+    m, t, k = _lookup(b, image_size, rows, cols)  # validates rows, cols and image_size (cached)
+    if min_overlap and not 0.0 <= min_overlap <= 1.0:
         raise InputError(f"min_overlap must be in [0, 1], got {min_overlap}")
     if len(b) == 0:
         return np.zeros((rows, cols), bool)
-    b, c, r = _valid_boxes(b, w, h, rows, cols)
-    if min_overlap > 0:
-        return coverage(b, (w, h), rows, cols) >= min_overlap
+    # the core of _box_masks, inlined for speed (see there)
+    lt = np.less(b @ m, t)
+    cr = lt[:, : 2 * k] & lt[:, 2 * k:]
+    if b"\x00" in cr[:, k - 1].tobytes():  # some box is NaN/inf/inverted/zero-area
+        b, c, r = _valid_boxes(b, float(image_size[0]), float(image_size[1]), rows, cols)
+    else:
+        c, r = cr[:, :k], cr[:, k:]
+    if min_overlap:
+        return coverage(b, (float(image_size[0]), float(image_size[1])), rows, cols) >= min_overlap
     return (r.T @ c)[:rows, :cols]
 
 

@@ -85,7 +85,7 @@ class TemporalSmoother:
             h = self._hist
             np.left_shift(h, 1, out=h)
             np.bitwise_or(h, grid, out=h)
-            return self._luts[self.length].take(h)
+            return self._luts[self.length][h]
         slot = self._ring[self._pos]
         np.subtract(self._count, slot, out=self._count)  # the oldest grid leaves (zeros while filling)
         np.copyto(slot, grid)
