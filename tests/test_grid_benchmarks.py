@@ -1,0 +1,12 @@
+"""The grid micro-benchmark runs and reports against its per-cell reference (no timing assertion)."""
+
+from clearway.grid import benchmarks
+
+
+def test_benchmark_rows_quick():
+    rows = benchmarks.run(quick=True)
+    main = rows[0]
+    assert main.name.startswith("grid.project+smooth") and main.target_ms == 0.010
+    assert main.baseline and main.ratio and main.stats.n > 0
+    print("\n" + "\n".join(f"{r.name}: median {r.stats.median * 1e3:.2f} us" + (f", {r.ratio:.1f}x reference"
+                                                                               if r.ratio else "") for r in rows))
