@@ -240,3 +240,13 @@ def test_cell_nearest_and_mask():
 def test_boxes_mask_matches_pixel_rule():
     m = boxes_mask([[1.5, 0, 3, 2]], (4, 5))
     assert m.tolist() == [[False, True, True, False, False]] * 2 + [[False] * 5] * 2
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_exact_at_unrepresentable_edges(dtype):
+    size, rows, cols = (100, 70), 7, 3  # x edges at 100/3, 200/3; y edges at 10, 20, ...
+    e = cell_edges(100, 3)[1]
+    near = [np.nextafter(dtype(e), dtype(-np.inf)), dtype(e), np.nextafter(dtype(e), dtype(np.inf))]
+    boxes = np.array([[x, 0, x + 5, 10] for x in near] + [[0, 0, x, 10] for x in near], dtype)
+    for b in boxes:
+        np.testing.assert_array_equal(project_boxes(b[None], size, rows, cols), ref_boxes(b[None], size, rows, cols))

@@ -108,9 +108,15 @@ def _tables(w: float, h: float, rows: int, cols: int, dtype: str) -> tuple[np.nd
     m[0, k - 1], m[2, k - 1], t[k - 1] = 1, -1, 0.0
     m[1, 3 * k - 1], m[3, 3 * k - 1], t[3 * k - 1] = 1, -1, 0.0
     m = m.astype(dtype)
+    if dtype == "f":  # float32 boxes: round thresholds up to float32, so x < t32 <=> x < t exactly
+        t32 = t.astype(np.float32)
+        t = np.where(t32 < t, np.nextafter(t32, np.float32(np.inf)), t32)
     m.setflags(write=False)
     t.setflags(write=False)
     return m, t, k
+
+
+_FAST: dict[tuple, tuple[np.ndarray, np.ndarray, int]] = {}  # (image_size, rows, cols, dtype char) -> tables
 
 
 def _lookup(b: np.ndarray, image_size: tuple[float, float], rows: int, cols: int):
@@ -157,7 +163,12 @@ def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int =
     b = xyxy if type(xyxy) is np.ndarray else np.asarray(xyxy)
     if b.dtype.char not in "fd" or b.ndim != 2 or b.shape[1] != 4:
         b = _as_boxes(b)
-    m, t, k = _lookup(b, image_size, rows, cols)  # validates rows, cols and image_size (cached)
+    try:  # validated tables for this frame size and grid (a dict hit costs ~0.1 us)
+        m, t, k = _FAST[(image_size, rows, cols, b.dtype.char)]
+    except (KeyError, TypeError):
+        m, t, k = _lookup(b, image_size, rows, cols)  # validates rows, cols and image_size
+        if type(image_size) is tuple and len(_FAST) < 256:
+            _FAST[(image_size, rows, cols, b.dtype.char)] = (m, t, k)
     if min_overlap and not 0.0 <= min_overlap <= 1.0:
         raise InputError(f"min_overlap must be in [0, 1], got {min_overlap}")
     if len(b) == 0:

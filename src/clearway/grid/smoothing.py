@@ -34,6 +34,7 @@ class TemporalSmoother:
         if method not in ("auto", "shift", "counts") or (method == "shift" and n > 8):
             raise InputError(f"smoothing method must be 'auto', 'counts' or 'shift' (n <= 8), got {method!r}")
         self.rows, self.cols, self.n = int(rows), int(cols), int(n)
+        self._shape = (self.rows, self.cols)
         self._shift = method == "shift" or (method == "auto" and self.n <= 8)
         if self._shift:
             codes = np.arange(256)
@@ -75,7 +76,7 @@ class TemporalSmoother:
 
     def update(self, grid: np.ndarray) -> np.ndarray:
         """Push ``grid`` (``rows x cols`` bool) and return the smoothed grid (new array)."""
-        if grid.shape != (self.rows, self.cols):
+        if grid.shape != self._shape:
             raise InputError(f"grid has shape {grid.shape}, smoother expects {(self.rows, self.cols)}")
         if grid.dtype != bool:
             grid = np.asarray(grid, bool)
