@@ -182,7 +182,7 @@ def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int =
         c, r = cr[:, :k], cr[:, k:]
     if min_overlap:
         return coverage(b, (float(image_size[0]), float(image_size[1])), rows, cols) >= min_overlap
-    return (r.T @ c)[:rows, :cols]
+    return r[:, :rows].T @ c[:, :cols]  # contiguous rows x cols
 
 
 def coverage(xyxy: np.ndarray, image_size: tuple[float, float], rows: int, cols: int) -> np.ndarray:

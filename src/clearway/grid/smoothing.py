@@ -84,7 +84,7 @@ class TemporalSmoother:
             self.length += 1
         if self._shift:
             h = self._hist
-            np.left_shift(h, 1, out=h)
+            np.add(h, h, out=h)  # shift the registers left by one (uint8 wraps: the oldest bit leaves)
             np.bitwise_or(h, grid, out=h)
             return self._luts[self.length][h]
         slot = self._ring[self._pos]
