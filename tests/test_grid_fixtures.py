@@ -7,6 +7,7 @@ import pytest
 
 from clearway.grid import block_reduce, cell_nearest, project_boxes, project_dense
 from clearway.grid.benchmarks import reference_project
+
 from conftest import shared_path
 
 
