@@ -107,6 +107,7 @@ def test_upload_and_live_modes_in_chromium(netns, tmp_path):
     assert "Traceback" not in server_log, server_log[-3000:]
     print(json.dumps(seen, indent=1))
     assert seen["upload_decision"] and seen["upload_timings"] and seen["upload_grid_6x8"], seen
+    assert seen["upload_image"], "the annotated image did not appear"
     assert seen["upload_grid_3x8"], "changing the sidebar grid rows did not change the next processed frame"
     assert seen["live_video"], "no processed video frames came back from the app"
     assert seen["live_decision"] and seen["live_processed"], seen

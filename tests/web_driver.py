@@ -45,7 +45,12 @@ def main(url: str, image: str, y4m: str, outdir: str) -> dict:
         out["upload_decision"] = wait_text(page, "Decision:", 90)
         out["upload_timings"] = wait_text(page, "Stage timings", 10)
         out["upload_grid_6x8"] = wait_text(page, "Grid 6×8", 10)
-        out["upload_image"] = page.locator("img").count() > 0
+        try:
+            page.locator('[data-testid="stImage"] img').first.wait_for(timeout=30000)
+            out["upload_image"] = True
+        except Exception:
+            out["upload_image"] = False
+        time.sleep(2)  # let the page finish rendering before the screenshot
         page.screenshot(path=str(shots / "web_upload.png"), full_page=True)
         out["decision_text_upload"] = page.get_by_text("Decision:").first.inner_text() if out["upload_decision"] else ""
         # sidebar change: grid rows -> 3, the next processed frame must use it

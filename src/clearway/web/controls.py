@@ -40,7 +40,7 @@ class WebSettings:
     def from_config(cls, config: Config) -> WebSettings:
         return cls(
             preset=config.preset,
-            detector_enabled=config.detector.enabled,
+            detector_enabled=config.detector.enabled or bool(config.detector.model),  # a given model means 'use it'
             model=config.detector.model,
             target_width=config.source.target_width or 0,
             skip=config.source.skip,
