@@ -64,7 +64,7 @@ def apply_nuisances(spec: SceneSpec, frame: int, left: np.ndarray, right: np.nda
         imgs = [215.0 + (im - im.mean()) * nz.dropout_contrast for im in imgs]
     if nz.noise_sigma > 0:
         applied.append("noise")
-        imgs = [im + rng.normal(0, nz.noise_sigma, im.shape).astype(np.float32) for im in imgs]
+        imgs = [im + nz.noise_sigma * rng.standard_normal(im.shape, dtype=np.float32) for im in imgs]
     if nz.distant_object is not None and nz.distant_object.contains(frame, n):
         applied.append("distant_object")
     out = [np.clip(im + 0.5, 0, 255).astype(np.uint8) for im in imgs]
