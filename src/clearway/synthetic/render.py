@@ -282,7 +282,7 @@ def _hit_sphere(o: np.ndarray, d: np.ndarray, params: tuple) -> np.ndarray:
     c, r = params
     oc = o - c
     a = (d * d).sum(1)
-    b = 2 * (d @ oc)
+    b = 2 * (d[:, 0] * oc[0] + d[:, 1] * oc[1] + d[:, 2] * oc[2])
     cc = oc @ oc - r * r
     disc = b * b - 4 * a * cc
     with np.errstate(invalid="ignore"):
@@ -346,6 +346,11 @@ def _sample(levels: list[np.ndarray], u: np.ndarray, v: np.ndarray, level: np.nd
     return out
 
 
+def _rotate(v: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``v @ m.T`` for ``(N, 3)`` vectors, written out (a BLAS call is slow and thread-hungry here)."""
+    return np.stack([v[:, 0] * m[i, 0] + v[:, 1] * m[i, 1] + v[:, 2] * m[i, 2] for i in range(m.shape[0])], axis=1)
+
+
 def _bounds(prim: _Prim) -> tuple[np.ndarray, np.ndarray] | None:
     """World-space bounding box of a finite primitive (``None`` for planes)."""
     if prim.kind == "box":
@@ -388,7 +393,7 @@ def render_view(world: World, frame: int, origin: np.ndarray, rot: np.ndarray) -
     """Ray-cast one view from camera ``origin`` with camera-to-world rotation ``rot``."""
     spec = world.spec
     cam = spec.camera
-    d = world.rays_cam @ rot.T  # world directions; t along them is camera depth Z
+    d = _rotate(world.rays_cam, rot)  # world directions; t along them is camera depth Z
     n_px = d.shape[0]
     prims = world.primitives(frame)
     t = np.full(n_px, np.inf)
@@ -427,7 +432,7 @@ def render_view(world: World, frame: int, origin: np.ndarray, rot: np.ndarray) -
         tu = su / spec.texel_m + prim.uv_offset[0]
         tv = sv / spec.texel_m + prim.uv_offset[1]
         tex = _sample(world.texture, tu, tv, level.astype(np.int32))
-        shade = _AMBIENT + (1 - _AMBIENT) * np.clip(normal @ _SUN, 0, 1)
+        shade = _AMBIENT + (1 - _AMBIENT) * np.clip(_rotate(normal, _SUN[None, :])[:, 0], 0, 1)
         intensity[sel] = shade * (0.2 + 0.8 * tex)
         color[sel] = prim.color
         ids[sel] = prim.oid
