@@ -192,7 +192,7 @@ def test_shake_and_distant_object_change_the_scene_consistently():
     for f in distant:
         (box,) = f.boxes
         assert box.class_name == "distant_box" and not box.in_range
-        assert box.distance_m == pytest.approx(1.15 * 4.0 + 0.3 - 0.3, abs=0.05)  # near face of the box
+        assert box.distance_m == pytest.approx(spec.nuisances.distant_factor * 4.0, abs=0.05)  # its near face
         assert not f.navigation.obstacle_visible and not f.grid.occupancy.any()
 
 

@@ -56,6 +56,10 @@ def apply_nuisances(spec: SceneSpec, frame: int, left: np.ndarray, right: np.nda
     if blur_len > 1:
         angle = float(rng.uniform(0, 180))
         imgs = [_motion_blur(im, blur_len, angle) for im in imgs]
+    if "shake" in applied and nz.shake_dy_px > 0:
+        dy = float(rng.uniform(-nz.shake_dy_px, nz.shake_dy_px))
+        h, w = imgs[1].shape[:2]
+        imgs[1] = cv2.warpAffine(imgs[1], np.float32([[1, 0, 0], [0, 1, dy]]), (w, h), borderMode=cv2.BORDER_REPLICATE)
     if nz.brightness is not None and nz.brightness.contains(frame, n):
         applied.append("brightness")
         imgs = [im * nz.brightness_gain for im in imgs]

@@ -167,6 +167,8 @@ class Nuisances:
         noise_sigma: Gaussian pixel noise, grey levels, independent per camera (every frame).
         shake: frames with camera shake: random rig rotation each frame plus motion blur.
         shake_deg: rotation amplitude of the shake (yaw, pitch, roll), degrees.
+        shake_dy_px: during shake the right image is also offset vertically by up to this many pixels
+            (the two sensors expose a few milliseconds apart, so a shaking rig is no longer rectified).
         blur: frames with motion blur only (kernel length ``blur_px``).
         blur_px: length of the motion-blur kernel, pixels.
         brightness: frames whose brightness is multiplied by ``brightness_gain``.
@@ -182,14 +184,15 @@ class Nuisances:
     noise_sigma: float = 0.0
     shake: Interval | None = None
     shake_deg: float = 1.5
+    shake_dy_px: float = 3.0
     blur: Interval | None = None
     blur_px: int = 7
     brightness: Interval | None = None
     brightness_gain: float = 0.6
     dropout_p: float = 0.0
-    dropout_contrast: float = 0.08
+    dropout_contrast: float = 0.02
     distant_object: Interval | None = None
-    distant_factor: float = 1.15
+    distant_factor: float = 1.05
 
     def __post_init__(self) -> None:
         if self.noise_sigma < 0 or not 0 <= self.dropout_p <= 1:
