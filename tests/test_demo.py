@@ -98,7 +98,8 @@ def test_demo_end_to_end(tmp_path):
     assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == n
     cap.release()
     # the summary is recomputed from the run's own log, not a constant
-    records = [json.loads(line) for line in (out / "demo.jsonl").read_text().splitlines() if line.strip()]
+    lines = [json.loads(line) for line in (out / "demo.jsonl").read_text().splitlines() if line.strip()]
+    records = [r for r in lines if r.get("kind", "frame") == "frame"]
     assert len(records) == n
     again = summarize(scene, records)
     for key in ("grid_raw", "grid_smoothed"):

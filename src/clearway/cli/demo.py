@@ -20,6 +20,9 @@ import click
 
 from .common import config_options, handle_errors, load_cli_config
 
+DEFAULT_RANGE_M = 4.0
+"""Obstacle range of the demo (grid.max_range_m) unless the config sets one."""
+
 
 def demo_overrides(scene_folder: Path, out: Path, scene: Any, model: str | None, speech: bool) -> dict[str, Any]:
     """Config overrides that switch on the stereo path (and the detector with ``model``) for a scene."""
@@ -49,8 +52,11 @@ def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: An
     t_start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     grid = config.grid
-    rules = GroundTruthRules(rows=grid.rows, cols=grid.cols, range_m=grid.max_range_m or 5.0,
-                             min_share=grid.dense_share)
+    range_m = grid.max_range_m or DEFAULT_RANGE_M
+    # the grid direction rule reacts to anything in the grid's near band, i.e. nearer than the range,
+    # so the demo's GT asks the path to be clear over the whole range too
+    rules = GroundTruthRules(rows=grid.rows, cols=grid.cols, range_m=range_m, min_share=grid.dense_share,
+                             safe_distance_m=range_m)
     base = make_scenario(scenario, seed, nuisances=True)
     height = round(width * base.camera.height / base.camera.width / 2) * 2
     camera = dataclasses.replace(base.camera, width=width, height=height)

@@ -303,7 +303,7 @@ def scenario(name: str, seed: int = 0, *, nuisances: bool | Nuisances = False, *
         spec = SceneSpec(
             name=name,
             camera=StereoCameraSpec(height_m=1.4, speed_mps=1.0),
-            walls=(Wall(-3.5, 6.0), Wall(4.5, 6.0)),
+            walls=(Wall(-4.5, 6.0), Wall(4.5, 6.0)),
             obstacles=(
                 Person((-2.6 + j(0.2), 7.0 + j(0.4)), velocity=(0.9 + j(0.1), 0.0)),
                 Pole((1.4 + j(0.1), 3.5 + j(0.4)), radius=0.08, height=3.5, class_name="pole"),
