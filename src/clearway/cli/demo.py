@@ -24,7 +24,8 @@ DEFAULT_RANGE_M = 4.0
 """Obstacle range of the demo (grid.max_range_m) unless the config sets one."""
 
 
-def demo_overrides(scene_folder: Path, out: Path, scene: Any, model: str | None, speech: bool) -> dict[str, Any]:
+def demo_overrides(scene_folder: Path, out: Path, scene: Any, model: str | None, speech: bool,
+                   config: Any = None) -> dict[str, Any]:
     """Config overrides that switch on the stereo path (and the detector with ``model``) for a scene."""
     over: dict[str, Any] = {
         "stereo": {"enabled": True, "calibration": str(scene_folder / "camera.yaml"), "rectified": True},
@@ -35,6 +36,8 @@ def demo_overrides(scene_folder: Path, out: Path, scene: Any, model: str | None,
     }
     if speech:
         over["speech"]["backend"] = "espeak"
+    if config is not None and "video_fps" in type(config.output).model_fields:
+        over["output"]["video_fps"] = scene.camera.fps  # play the clip in real time
     if model:
         over["detector"] = {"enabled": True, "model": model}
     return over
@@ -67,7 +70,7 @@ def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: An
     t_gen = time.perf_counter()
 
     speech = shutil.which("espeak-ng") is not None or shutil.which("espeak") is not None
-    cfg = with_overrides(config, demo_overrides(scene_folder, out, scene, model, speech))
+    cfg = with_overrides(config, demo_overrides(scene_folder, out, scene, model, speech, config))
     echo(f"clearway demo: running the stereo pipeline on {len(scene)} frames"
          f"{' with detector ' + model if model else ''} ...")
     records = []

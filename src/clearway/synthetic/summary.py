@@ -19,6 +19,9 @@ from typing import Any
 
 import numpy as np
 
+HARD_NUISANCES = frozenset({"dropout", "shake", "blur", "brightness", "distant_object"})
+"""Nuisances that make a frame "hard" in the summary's split (pixel noise is on every frame)."""
+
 SAFE_ACTIONS = frozenset({"forward", "caution", "slight_left", "slight_right"})
 _DIRECTION_OF = {"forward": "forward", "caution": "forward", "slight_left": "forward", "slight_right": "forward",
                  "turn_left": "turn_left", "turn_right": "turn_right", "stop": "stop"}
@@ -150,12 +153,23 @@ def summarize(scene: Any, records: Sequence[Mapping[str, Any]]) -> dict[str, Any
     for rec, fr in zip(records, scene.frames):
         if rec.get("detections"):
             box_errs.extend(box_distance_errors(rec["detections"], fr.boxes))
+    # seed 000 Fig. 4: where smoothing should help (frames hit by a nuisance) and what it costs elsewhere (lag)
+    hit = [bool(set(fr.nuisances) & HARD_NUISANCES) for fr in scene.frames]
+    split = {}
+    for name, sel in (("nuisance_frames", hit), ("other_frames", [not h for h in hit])):
+        idx = [i for i, s in enumerate(sel) if s]
+        if idx:
+            split[name] = {"frames": len(idx),
+                           "raw": grid_scores([raw[i] for i in idx], [gt_grids[i] for i in idx])["cell_accuracy"],
+                           "smoothed": grid_scores([smooth[i] for i in idx],
+                                                   [gt_grids[i] for i in idx])["cell_accuracy"]}
     totals = [float(r.get("timings_ms", {}).get("total", math.nan)) for r in records]
     warnings = [w for r in records for w in r.get("warnings", [])]
     return {
         "frames": len(records),
         "grid_raw": grid_scores(raw, gt_grids),
         "grid_smoothed": grid_scores(smooth, gt_grids),
+        "grid_cell_accuracy_split": split,
         "navigation": {**nav, "direction_accuracy": direction_acc},
         "distance_mae_m": {"grid_raw": mae_raw, "grid_raw_cells": n_raw, "grid_smoothed": mae_smooth,
                            "grid_smoothed_cells": n_smooth,
@@ -187,6 +201,13 @@ def format_summary(s: Mapping[str, Any]) -> str:
         f"| grid frame accuracy (all cells right) | {pct(g0['frame_accuracy'])} | {pct(g1['frame_accuracy'])} |",
         f"| cell precision / recall | {pct(g0['precision'])} / {pct(g0['recall'])} "
         f"| {pct(g1['precision'])} / {pct(g1['recall'])} |",
+    ]
+    for name, label in (("nuisance_frames", "cell accuracy, frames with a nuisance"),
+                        ("other_frames", "cell accuracy, other frames")):
+        sp = s.get("grid_cell_accuracy_split", {}).get(name)
+        if sp:
+            lines.append(f"| {label} ({sp['frames']}) | {pct(sp['raw'])} | {pct(sp['smoothed'])} |")
+    lines += [
         f"| nearest-distance MAE (cells) | {m(dist['grid_raw'])} ({dist['grid_raw_cells']}) "
         f"| {m(dist['grid_smoothed'])} ({dist['grid_smoothed_cells']}) |",
         "",
