@@ -277,3 +277,21 @@ def test_read_scene_reports_bad_folders(tmp_path):
     (folder / "grids.jsonl").write_text("")
     with pytest.raises(InputError, match="no record for frame"):
         read_scene(folder)
+
+
+def test_dropout_frames_defeat_stereo_matching():
+    """A washed-out frame must really be a missed frame for SGBM (what smoothing is there to bridge)."""
+    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=32, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25,
+                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=32)
+    cam = StereoCameraSpec(width=320, height=180)
+    spec = scenario("corridor", 0, duration_s=0.1, camera=cam)
+    clean = generate_scene(spec)[0]
+    washed = generate_scene(dataclasses.replace(spec, nuisances=Nuisances(dropout_p=1.0, noise_sigma=2.0)))[0]
+    assert "dropout" in washed.nuisances
+
+    def coverage(fr):
+        d = sgbm.compute(fr.left, fr.right)
+        m = fr.nocc & (fr.disparity_px > 0) & (np.arange(cam.width)[None, :] >= 32)
+        return float((d > 0)[m].mean())
+
+    assert coverage(clean) > 0.95 and coverage(washed) < 0.6
