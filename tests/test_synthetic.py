@@ -258,13 +258,21 @@ def test_write_read_round_trip(tmp_path):
         assert [x.to_dict() for x in a.boxes] == [x.to_dict() for x in b.boxes]
         assert a.timestamp == pytest.approx(b.timestamp)
     nav = [json.loads(line) for line in (folder / "navigation.jsonl").read_text().splitlines()]
-    assert all(set(r) == {"frame", "obstacle_visible", "safe", "direction"} for r in nav)
+    assert all(set(r) == {"frame", "obstacle_visible", "safe", "direction", "grid", "scenario", "image"} for r in nav)
+    assert all((folder / r["image"]).is_file() and r["scenario"] == "dropoff" for r in nav)
+    assert [r["grid"] for r in nav] == [f.grid.occupancy.astype(int).tolist() for f in scene]
     fs = cv2.FileStorage(str(folder / "camera.yaml"), cv2.FILE_STORAGE_READ)
     k1, t = fs.getNode("K1").mat(), fs.getNode("T").mat()
     assert k1[0, 0] == pytest.approx(scene.camera.f) and t[0, 0] == pytest.approx(-scene.camera.baseline_m)
     assert int(fs.getNode("image_width").real()) == SMALL.width
     frame = back[0].to_frame()
     assert frame.is_stereo and frame.width == SMALL.width
+    assert back[0].image is back[0].left and back[0].height == SMALL.height  # reads like a Frame too
+
+
+def test_write_scene_with_only_a_folder_writes_the_default_scene(tmp_path):
+    back = read_scene(write_scene(tmp_path / "default"))
+    assert back.name == "street" and len(back) == 12 and back.labels[0]["frame"] == 0
 
 
 def test_read_scene_reports_bad_folders(tmp_path):

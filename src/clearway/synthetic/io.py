@@ -13,7 +13,8 @@ Layout of a scene folder::
     frames.jsonl        {"frame", "timestamp", "nuisances", "facts"} per frame
     grids.jsonl         {"frame", "rows", "cols", "cells", "nearest_m", "range_m"} per frame
     boxes.jsonl         {"frame", "boxes": [{"object_id", "class_name", "xyxy", "distance_m", ...}]}
-    navigation.jsonl    {"frame", "obstacle_visible", "safe", "direction"} (the eval label format)
+    navigation.jsonl    {"frame", "obstacle_visible", "safe", "direction", "grid", "scenario", "image"}
+                        (the eval label format: four required keys plus its optional ones)
 """
 
 from __future__ import annotations
@@ -101,8 +102,18 @@ def _jsonl(path: Path, records: list[dict]) -> None:
             fh.write(json.dumps(r, separators=(",", ":")) + "\n")
 
 
-def write_scene(scene: Scene, folder: str | Path) -> Path:
-    """Write ``scene`` into ``folder`` (created; existing files of the same names are replaced)."""
+def write_scene(scene: Scene | str | Path, folder: str | Path | None = None) -> Path:
+    """Write ``scene`` into ``folder`` (created; existing files of the same names are replaced).
+
+    ``write_scene(folder)`` alone writes a short default scene there (1 s of ``street``, seed 0, with
+    nuisances), handy for tests and a first ``clearway eval``.
+    """
+    if folder is None and isinstance(scene, (str, Path)):
+        from .generator import generate_scene
+
+        scene, folder = generate_scene("street", 0, nuisances=True, duration_s=1.0), scene
+    if not isinstance(scene, Scene) or folder is None:
+        raise InputError("write_scene(scene, folder): need a Scene and a folder")
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -122,7 +133,7 @@ def write_scene(scene: Scene, folder: str | Path) -> Path:
     }
     (folder / "scene.json").write_text(json.dumps(meta, indent=1, default=str), encoding="utf-8")
     write_calibration(folder / "camera.yaml", cam)
-    frames, grids, boxes, nav = [], [], [], []
+    frames, grids, boxes = [], [], []
     for fr in scene.frames:
         name = _name(fr.index)
         _write_png(folder / "left" / name, fr.left)
@@ -135,11 +146,10 @@ def write_scene(scene: Scene, folder: str | Path) -> Path:
                        "facts": fr.facts})
         grids.append({"frame": fr.index, **fr.grid.to_dict(), "range_m": scene.rules.range_m})
         boxes.append({"frame": fr.index, "boxes": [b.to_dict() for b in fr.boxes]})
-        nav.append(fr.navigation.to_dict())
     _jsonl(folder / "frames.jsonl", frames)
     _jsonl(folder / "grids.jsonl", grids)
     _jsonl(folder / "boxes.jsonl", boxes)
-    _jsonl(folder / "navigation.jsonl", nav)
+    _jsonl(folder / "navigation.jsonl", scene.labels)
     scene.folder = str(folder)
     return folder
 

@@ -402,6 +402,10 @@ _ARRAYS = ("left", "right", "depth_m", "disparity_px", "object_id", "nocc")
 class SceneFrame:
     """One generated (or read-back) frame: images, dense GT and labels.
 
+    It also reads like a stereo :class:`~clearway.types.Frame` (``image`` = left, ``right``, ``index``,
+    ``timestamp``, ``width``, ``height``), so ``Pipeline.process(scene_frame)`` works; use
+    :meth:`to_frame` for a validated ``Frame``.
+
     Dense arrays (``left``, ``right``: BGR uint8; ``depth_m``: float32 camera Z in metres, NaN = none/sky;
     ``disparity_px``: float32 ``f*B/Z`` of the left image, 0 = none; ``object_id``: uint16;
     ``nocc``: bool, visible in both views) are loaded lazily when the frame comes from a folder.
@@ -428,11 +432,23 @@ class SceneFrame:
         return self._arrays[name]
 
     left = property(lambda self: self._get("left"))
+    image = property(lambda self: self._get("left"))  # so a SceneFrame also reads like a clearway Frame
     right = property(lambda self: self._get("right"))
     depth_m = property(lambda self: self._get("depth_m"))
     disparity_px = property(lambda self: self._get("disparity_px"))
     object_id = property(lambda self: self._get("object_id"))
     nocc = property(lambda self: self._get("nocc"))
+
+    source = "synthetic"
+    is_stereo = True
+
+    @property
+    def width(self) -> int:
+        return int(self.left.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.left.shape[0])
 
     def to_frame(self, source: str = "synthetic"):
         """The stereo :class:`~clearway.types.Frame` the pipeline consumes."""
@@ -501,3 +517,9 @@ class Scene:
 
     def navigation(self) -> list[NavigationLabel]:
         return [fr.navigation for fr in self.frames]
+
+    @property
+    def labels(self) -> list[dict]:
+        """Navigation labels in the eval label format, with the optional ``grid``, ``scenario`` and ``image``."""
+        return [{**fr.navigation.to_dict(), "grid": fr.grid.occupancy.astype(int).tolist(), "scenario": self.name,
+                 "image": f"left/{fr.index:06d}.png"} for fr in self.frames]
