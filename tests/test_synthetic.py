@@ -103,21 +103,25 @@ def _rect_cells(u0, u1, v0, v1, w, h, rows, cols, min_share):
     return occ
 
 
-@pytest.mark.parametrize("min_share", [1e-9, 0.1, 0.5])
-def test_gt_grid_cells_match_the_rendered_box(min_share):
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(w=st.floats(0.3, 1.5), frac=st.floats(-0.45, 0.45), zf=st.floats(1.5, 4.5), top=st.floats(1.6, 3.0),
+       min_share=st.sampled_from([1e-9, 0.1, 0.5]), rows=st.integers(2, 9), cols=st.integers(2, 12))
+def test_gt_grid_cells_match_the_rendered_box(w, frac, zf, top, min_share, rows, cols):
+    """GT cells = cells whose share of pixel centres inside the box's analytic projection reaches min_share."""
     cam = SMALL
-    x, zf, w, top = 0.2, 3.0, 0.8, 2.2
-    rules = GroundTruthRules(rows=6, cols=8, range_m=5.0, min_share=min_share, min_height_m=0.0)
+    x = frac * w  # the camera is within the box's x span and below its top: only the front face is visible
+    rules = GroundTruthRules(rows=rows, cols=cols, range_m=5.0, min_share=min_share, min_height_m=0.0)
     fr = generate_scene(one_frame(obstacles=(Box((x, zf + 0.3), (w, 0.6, top)),), rules=rules))[0]
-    # analytic projection of the (only visible) front face at Z = zf, margins of half a pixel against rounding
     u0, u1 = cam.f * (x - w / 2) / zf + cam.cx, cam.f * (x + w / 2) / zf + cam.cx
     v0, v1 = cam.cy + cam.f * (cam.height_m - top) / zf, cam.cy + cam.f * cam.height_m / zf
-    expected = _rect_cells(u0, u1, v0, v1, cam.width, cam.height, 6, 8, min_share)
+    expected = _rect_cells(u0, u1, v0, v1, cam.width, cam.height, rows, cols, min_share)
     np.testing.assert_array_equal(fr.grid.occupancy, expected)
-    assert np.nanmin(fr.grid.nearest_m) == pytest.approx(zf, rel=1e-4)
+    if expected.any():
+        assert np.nanmin(fr.grid.nearest_m) == pytest.approx(zf, rel=1e-4)
+    assert np.isnan(fr.grid.nearest_m[~expected]).all()
     assert fr.navigation.obstacle_visible
     (box,) = fr.boxes
-    assert box.xyxy[0] == pytest.approx(np.ceil(u0), abs=1) and box.xyxy[2] == pytest.approx(np.floor(u1) + 1, abs=1)
+    assert box.xyxy[0] == max(np.ceil(u0), 0) and box.xyxy[2] == min(np.floor(u1) + 1, cam.width)
     assert box.distance_m == pytest.approx(zf, rel=1e-3) and box.in_range
 
 
