@@ -315,7 +315,7 @@ def scenario(name: str, seed: int = 0, *, nuisances: bool | Nuisances = False, *
     elif name == "dropoff":
         spec = SceneSpec(
             name=name,
-            camera=StereoCameraSpec(height_m=1.4, speed_mps=0.8),
+            camera=StereoCameraSpec(height_m=1.4, speed_mps=0.8, pitch_deg=10.0),
             dropoff=DropOff(z_m=4.5 + j(0.2), depth_m=0.6),
             obstacles=(
                 Pole((-1.6 + j(0.1), 3.0 + j(0.3)), radius=0.1, height=1.0, class_name="bollard"),
