@@ -110,3 +110,12 @@ def test_demo_end_to_end(tmp_path):
     assert any("stereo" in s or "disparity" in s for s in stages), stages
     if "speech" in summary["files"]:
         assert (out / "guidance.wav").stat().st_size > 1000
+
+
+def test_demo_reports_an_unwritable_output_folder(tmp_path):
+    from clearway.cli.main import cli
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    res = CliRunner().invoke(cli, ["demo", "--out", str(blocker / "out"), "--seconds", "0.2"])
+    assert res.exit_code == 2 and "cannot create the demo output folder" in res.output

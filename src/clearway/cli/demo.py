@@ -47,13 +47,17 @@ def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: An
              width: int = 640, echo=print) -> dict[str, Any]:
     """Generate, run and evaluate; returns the summary dict (also written to ``out/summary.json``)."""
     from ..config import with_overrides
+    from ..errors import OutputError
     from ..pipeline import Pipeline
     from ..synthetic import GroundTruthRules, generate_scene, write_scene
     from ..synthetic import scenario as make_scenario
     from ..synthetic.summary import format_summary, summarize
 
     t_start = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the demo output folder {out}: {exc}") from exc
     grid = config.grid
     range_m = grid.max_range_m or DEFAULT_RANGE_M
     # the grid direction rule reacts to anything in the grid's near band, i.e. nearer than the range,
