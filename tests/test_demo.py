@@ -69,6 +69,9 @@ def test_summarize_counts_missing_grids_as_empty():
     s = summarize(scene, perfect)
     assert s["grid_raw"]["cell_accuracy"] == 1.0 and s["navigation"]["accuracy"] == 1.0
     assert s["distance_mae_m"]["grid_smoothed"] == pytest.approx(0.0)
+    vis = np.array([f.navigation.obstacle_visible for f in scene])
+    anycell = np.array([f.grid.occupancy.any() for f in scene])
+    assert s["visibility_accuracy"]["raw"] == pytest.approx((vis == anycell).mean())
     blind = summarize(scene, [{} for _ in scene])
     occupied = np.mean([f.grid.occupancy.mean() for f in scene])
     assert blind["grid_raw"]["cell_accuracy"] == pytest.approx(1 - occupied)

@@ -163,6 +163,10 @@ def summarize(scene: Any, records: Sequence[Mapping[str, Any]]) -> dict[str, Any
                            "raw": grid_scores([raw[i] for i in idx], [gt_grids[i] for i in idx])["cell_accuracy"],
                            "smoothed": grid_scores([smooth[i] for i in idx],
                                                    [gt_grids[i] for i in idx])["cell_accuracy"]}
+    # seed 000 Fig. 4's measure: predicted "obstacle visible" = any occupied cell, vs GT visibility
+    vis = np.array([fr.navigation.obstacle_visible for fr in scene.frames])
+    visibility = {name: float((np.array([_occ(g).any() for g in grids]) == vis).mean())
+                  for name, grids in (("raw", raw), ("smoothed", smooth))}
     totals = [float(r.get("timings_ms", {}).get("total", math.nan)) for r in records]
     warnings = [w for r in records for w in r.get("warnings", [])]
     return {
@@ -170,6 +174,7 @@ def summarize(scene: Any, records: Sequence[Mapping[str, Any]]) -> dict[str, Any
         "grid_raw": grid_scores(raw, gt_grids),
         "grid_smoothed": grid_scores(smooth, gt_grids),
         "grid_cell_accuracy_split": split,
+        "visibility_accuracy": visibility,
         "navigation": {**nav, "direction_accuracy": direction_acc},
         "distance_mae_m": {"grid_raw": mae_raw, "grid_raw_cells": n_raw, "grid_smoothed": mae_smooth,
                            "grid_smoothed_cells": n_smooth,
@@ -207,6 +212,9 @@ def format_summary(s: Mapping[str, Any]) -> str:
         sp = s.get("grid_cell_accuracy_split", {}).get(name)
         if sp:
             lines.append(f"| {label} ({sp['frames']}) | {pct(sp['raw'])} | {pct(sp['smoothed'])} |")
+    if "visibility_accuracy" in s:
+        va = s["visibility_accuracy"]
+        lines.append(f"| visibility accuracy (seed 000 Fig. 4) | {pct(va['raw'])} | {pct(va['smoothed'])} |")
     lines += [
         f"| nearest-distance MAE (cells) | {m(dist['grid_raw'])} ({dist['grid_raw_cells']}) "
         f"| {m(dist['grid_smoothed'])} ({dist['grid_smoothed_cells']}) |",
