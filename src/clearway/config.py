@@ -68,11 +68,14 @@ class DepthConfig(_Section):
     """Monocular depth (see ``clearway.depth``)."""
 
     enabled: bool = False
-    model: str | None = None
+    model: str | None = Field(None, description="registry name or path to a .onnx/.tflite depth model")
+    spec: Literal["auto", "fastdepth", "midas_small", "depth_anything_v2_small"] = Field(
+        "auto", description="model family (input size, colours, normalisation, output); auto = from file name/shape")
     normalise: Literal["minmax", "percentile"] = "minmax"
     percentile: tuple[float, float] = (2.0, 98.0)
     passes: int = Field(1, ge=1, le=5, description="stochastic passes for uncertainty (seed 003 N = 1-5)")
     uncertainty: Literal["auto", "mc_dropout", "tta"] = "auto"
+    dropout_ratio: float | None = Field(None, ge=0, lt=1, description="MC-dropout rate; None = the model's own")
     threads: int | None = Field(None, ge=1)
 
 
@@ -103,13 +106,16 @@ class FusionConfig(_Section):
     """Uncertainty-guided fusion and forward-path decision (seed 003 Alg. 3, eq. 3.6-3.8)."""
 
     enabled: bool = False
-    tau_u: float = 0.3
-    clip_low: float = 0.4
-    clip_high: float = 0.8
-    blur: int = Field(5, ge=1)
+    tau_u: float = Field(0.3, ge=0, description="depth is trusted where sigma < tau_u (eq. 3.5)")
+    clip_low: float = Field(0.4, ge=0, le=1, description="d_min of Alg. 3")
+    clip_high: float = Field(0.8, ge=0, le=1, description="d_max of Alg. 3")
+    clip_mode: Literal["clip", "rescale"] = Field(
+        "clip", description="clip = seed's clip of nearness to [d_min, d_max]; rescale = map it onto [0, 1]")
+    dilate: float = Field(0.0, ge=0, le=1, description="extra box growth for L_det (detector.dilate already applies)")
+    blur: int = Field(5, ge=1, description="odd Gaussian kernel size (seed 5x5; 1 = off)")
     half_resolution: bool = False
-    tau_nav: float = 0.4
-    tau_conf: float = 0.35
+    tau_nav: float = Field(0.4, ge=0, description="obstacle density threshold of eq. 3.8")
+    tau_conf: float = Field(0.35, ge=0, description="mean-uncertainty threshold of eq. 3.8")
 
 
 class GridConfig(_Section):

@@ -1,0 +1,236 @@
+"""Monocular depth models behind one interface: ``DepthEstimator.estimate(image_bgr) -> DepthMap``.
+
+The model's facts (input size, colour order, normalisation, output convention) come from
+its :class:`~clearway.depth.specs.DepthModelSpec`; the maths from
+:mod:`clearway.depth.normalise` and :mod:`clearway.depth.uncertainty`; inference from
+:func:`clearway.runtime.open_session` (ONNX Runtime or LiteRT, quantisation handled there).
+
+The returned :class:`~clearway.types.DepthMap` is at the image's resolution:
+
+* ``nearness``: normalised inverse depth in ``[0, 1]``, 1 = near (min-max or percentile);
+* ``metric_m``: metres, only for metric models (FastDepth), ``NaN`` where unknown;
+* ``uncertainty``: per-pixel sigma over the passes in nearness units (zeros for one pass,
+  ``1.0`` at pixels whose depth is unknown).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import MutableMapping
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import ConfigError, InputError, ModelError
+from ..types import DepthMap, validate_image
+from . import normalise as nz
+from .specs import DepthModelSpec, check_input_shape, recognise_spec, squeeze_output
+from .uncertainty import TTAParams, apply_tta, dropout_nodes, enable_mc_dropout, invert_tta, mc_statistics, tta_schedule
+
+UNKNOWN_SIGMA = 1.0
+"""Sigma given to pixels whose depth is unknown (non-finite model output)."""
+
+
+def _add(timings: MutableMapping[str, float] | None, key: str, t0: float) -> float:
+    t1 = time.perf_counter()
+    if timings is not None:
+        timings[key] = timings.get(key, 0.0) + (t1 - t0) * 1e3
+    return t1
+
+
+class DepthEstimator:
+    """One loaded depth model with its spec, normalisation and uncertainty settings.
+
+    Args:
+        session: an opened runtime session (one image input, one depth output).
+        spec: the model family's spec.
+        normalise: ``"minmax"`` (seeds) or ``"percentile"`` (robust to hot pixels).
+        percentile: ``(lo, hi)`` percentiles for ``"percentile"``.
+        passes: N stochastic passes for uncertainty (1 = one deterministic pass, sigma 0).
+        uncertainty: ``"auto"`` (MC dropout if the ONNX graph has Dropout, else TTA),
+            ``"mc_dropout"`` or ``"tta"``.
+        mc_session: session of the dropout-active graph (required for ``"mc_dropout"``).
+        seed: seed of the TTA schedule (the same augmentations every frame).
+    """
+
+    def __init__(self, session: Any, spec: DepthModelSpec, *, normalise: Literal["minmax", "percentile"] = "minmax",
+                 percentile: tuple[float, float] = (2.0, 98.0), passes: int = 1,
+                 uncertainty: Literal["auto", "mc_dropout", "tta"] = "tta", mc_session: Any = None, seed: int = 0):
+        if len(session.inputs) != 1 or len(session.outputs) < 1:
+            raise ModelError(f"{Path(session.path).name}: a depth model needs one input and one output, has "
+                             f"{len(session.inputs)} and {len(session.outputs)}")
+        if normalise not in ("minmax", "percentile"):
+            raise ConfigError(f"depth.normalise must be 'minmax' or 'percentile', got {normalise!r}")
+        if not 1 <= int(passes) <= 32:
+            raise ConfigError(f"depth.passes must be 1..32, got {passes}")
+        self.session = session
+        self.spec = spec
+        self.path = Path(session.path)
+        self.layout, self.input_hw = check_input_shape(spec, session.inputs[0].shape, self.path)
+        self.normalise = normalise
+        self.percentile = (float(percentile[0]), float(percentile[1]))
+        self.passes = int(passes)
+        if uncertainty == "mc_dropout" and mc_session is None:
+            raise ConfigError("uncertainty='mc_dropout' needs the dropout-active session (use load_depth_estimator)")
+        if uncertainty not in ("tta", "mc_dropout"):
+            raise ConfigError(f"uncertainty must be 'tta' or 'mc_dropout' here, got {uncertainty!r}")
+        self.uncertainty = uncertainty
+        self.mc_session = mc_session
+        self.schedule: list[TTAParams] = tta_schedule(self.passes, seed)
+        self._mean = np.asarray(spec.mean, np.float32)
+        self._std = np.asarray(spec.std, np.float32)
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+
+    # ------------------------------------------------------------------ steps
+
+    def preprocess(self, image_bgr: np.ndarray) -> np.ndarray:
+        """Frame -> ``h x w x 3`` float32 in ``[0, 1]`` at the network size, in the spec's colour order."""
+        import cv2
+
+        img = validate_image(image_bgr)
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        h, w = self.input_hw
+        small = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if img.shape[0] > h else cv2.INTER_LINEAR)
+        if self.spec.colour == "rgb":
+            small = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+        return small.astype(np.float32) * np.float32(1.0 / 255.0)
+
+    def to_tensor(self, image01: np.ndarray) -> np.ndarray:
+        """``[0, 1]`` image -> the network tensor (mean/std normalised, batch of one, spec layout)."""
+        x = (image01 - self._mean) / self._std
+        x = x[None] if self.layout == "nhwc" else x.transpose(2, 0, 1)[None]
+        return np.ascontiguousarray(x, np.float32)
+
+    def infer(self, image01: np.ndarray, session: Any = None) -> np.ndarray:
+        """Run the network on a ``[0, 1]`` image; the raw ``h x w`` output (model units)."""
+        sess = session or self.session
+        out = sess.run([self.to_tensor(image01)])[0]
+        return squeeze_output(self.spec, out, self.input_hw, self.path)
+
+    def passes_raw(self, image01: np.ndarray, timings: MutableMapping[str, float] | None = None) -> list[np.ndarray]:
+        """The raw output of every pass, aligned to the plain input's pixels (pass 0 first)."""
+        t0 = time.perf_counter()
+        if self.passes == 1:
+            raws = [self.infer(image01)]
+            _add(timings, "depth.inference", t0)
+            return raws
+        if self.uncertainty == "mc_dropout":
+            raws = [self.infer(image01, self.mc_session)]
+            t0 = _add(timings, "depth.inference", t0)
+            raws += [self.infer(image01, self.mc_session) for _ in range(self.passes - 1)]
+            _add(timings, "depth.uncertainty", t0)
+            return raws
+        raws = [self.infer(image01)]
+        t0 = _add(timings, "depth.inference", t0)
+        for p in self.schedule[1:]:
+            raws.append(invert_tta(self.infer(apply_tta(image01, p)), p))
+        _add(timings, "depth.uncertainty", t0)
+        return raws
+
+    def estimate(self, image_bgr: np.ndarray, timings: MutableMapping[str, float] | None = None) -> DepthMap:
+        """Depth of one BGR (or grayscale) frame, at the frame's resolution.
+
+        ``timings`` (e.g. ``FrameResult.timings``) receives ``depth.preprocess``, ``depth.inference``,
+        ``depth.uncertainty`` (extra passes and their statistics) and ``depth.postprocess`` in ms.
+        """
+        t0 = time.perf_counter()
+        image01 = self.preprocess(image_bgr)
+        frame_hw = (int(image_bgr.shape[0]), int(image_bgr.shape[1]))
+        _add(timings, "depth.preprocess", t0)
+
+        raws = self.passes_raw(image01, timings)
+        t0 = time.perf_counter()
+        inv_mu, inv_sigma = mc_statistics([nz.to_inverse(r, self.spec.output) for r in raws])
+        t0 = _add(timings, "depth.uncertainty", t0)
+
+        inv = nz.resize_map(inv_mu, frame_hw)
+        if not np.isfinite(inv).any():
+            raise InputError(f"{self.path.name}: the model returned no finite depth for this frame")
+        lo, hi = nz.value_range(inv, self.normalise, self.percentile)
+        nearness = nz.scale_range(inv, lo, hi)
+        unknown = ~np.isfinite(inv)
+        sigma = np.zeros(frame_hw, np.float32)
+        if self.passes > 1:
+            s = np.maximum(nz.resize_map(inv_sigma, frame_hw), 0.0)
+            if hi > lo:
+                sigma = (s / (hi - lo)).astype(np.float32)
+            else:  # constant mean map: any spread at all means "no idea"
+                sigma = np.where(s > 0, UNKNOWN_SIGMA, 0.0).astype(np.float32)
+        sigma[unknown | ~np.isfinite(sigma)] = UNKNOWN_SIGMA
+        metric = None
+        if self.spec.metric:
+            stack = np.stack(raws)
+            finite = np.isfinite(stack)
+            depth = np.where(finite.all(axis=0), stack.mean(axis=0), np.nan).astype(np.float32)
+            metric = nz.resize_map(depth, frame_hw)
+            if np.isfinite(depth).any():  # bicubic overshoot stays within the source range
+                metric = np.clip(metric, np.nanmin(depth), np.nanmax(depth))
+            metric[~(metric > 0)] = np.nan
+        _add(timings, "depth.postprocess", t0)
+        return DepthMap(nearness=nearness, metric_m=metric, uncertainty=sigma, source=self.spec.name)
+
+    __call__ = estimate
+
+    def describe(self) -> str:
+        h, w = self.input_hw
+        mode = "single pass" if self.passes == 1 else f"{self.passes} passes, {self.uncertainty}"
+        return f"{self.spec.name} {w}x{h} {self.layout} from {self.path.name} ({mode}, {self.normalise})"
+
+    def close(self) -> None:
+        """Drop the sessions and the temporary dropout-active model file."""
+        self.mc_session = None
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+
+def resolve_depth_model(model: str | Path) -> Path:
+    """A depth model path from a path or a registry name (via ``clearway.models`` when present)."""
+    path = Path(model).expanduser()
+    if path.is_file():
+        return path
+    try:
+        from ..models import resolve_model  # type: ignore[import-not-found]
+    except ImportError:
+        raise ModelError(f"depth model '{model}' is not a file, and the model registry (clearway.models) is not "
+                         f"available to resolve names; pass a path to a .onnx or .tflite file") from None
+    return Path(resolve_model(model))
+
+
+def load_depth_estimator(model: str | Path, *, spec: str | None = None, threads: int | None = None,
+                         normalise: Literal["minmax", "percentile"] = "minmax",
+                         percentile: tuple[float, float] = (2.0, 98.0), passes: int = 1,
+                         uncertainty: Literal["auto", "mc_dropout", "tta"] = "auto",
+                         dropout_ratio: float | None = None, providers: list[str] | None = None,
+                         delegate: str | None = None, seed: int = 0) -> DepthEstimator:
+    """Open a depth model (``.onnx`` / ``.tflite`` path or registry name) as a :class:`DepthEstimator`.
+
+    The spec comes from ``spec`` (a name in :data:`~clearway.depth.specs.SPECS`), else the file name,
+    else the input size. ``uncertainty="auto"`` uses MC dropout when ``passes > 1`` and the ONNX graph
+    has Dropout nodes, test-time augmentation otherwise.
+    """
+    from ..runtime import open_session
+
+    path = resolve_depth_model(model)
+    session = open_session(path, threads=threads, providers=providers, delegate=delegate)
+    if not session.inputs:
+        raise ModelError(f"{path.name} has no input tensor")
+    model_spec = recognise_spec(session.inputs[0].shape, path, spec)
+    mode = uncertainty
+    if mode == "auto":
+        mode = "mc_dropout" if passes > 1 and dropout_nodes(path) > 0 else "tta"
+    mc_session, tmp = None, None
+    if mode == "mc_dropout":
+        if path.suffix.lower() != ".onnx":
+            raise ModelError(f"{path.name}: MC dropout needs an ONNX graph with Dropout nodes (use 'tta')")
+        tmp = tempfile.TemporaryDirectory(prefix="clearway-mc-")
+        mc_path = Path(tmp.name) / path.name
+        enable_mc_dropout(path, mc_path, dropout_ratio)
+        mc_session = open_session(mc_path, threads=threads, providers=providers)
+    est = DepthEstimator(session, model_spec, normalise=normalise, percentile=percentile, passes=passes,
+                         uncertainty=mode, mc_session=mc_session, seed=seed)
+    est._tmp = tmp
+    return est

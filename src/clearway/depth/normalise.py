@@ -1,0 +1,145 @@
+"""Pure maths that turn a raw depth-model map into *nearness* in ``[0, 1]`` (1 = near) at frame size.
+
+Steps (seed 002 §3.3 and seed 003 eq. 3.3):
+
+1. :func:`to_inverse` turns the model output into a quantity that **grows with nearness**:
+   inverse-depth outputs (MiDaS, Depth Anything) pass through; depth outputs (FastDepth,
+   metres) become ``1 / depth`` so that nearness means normalised inverse depth for every
+   model (depths ``<= 0`` are clamped to the smallest positive depth of the map).
+2. :func:`resize_map` resizes back to the frame with **bicubic** interpolation (as seed 002).
+3. :func:`scale_range` and :func:`normalise` min-max scale to ``[0, 1]`` (eq. 3.3), or, with
+   ``method="percentile"``, scale between the ``(lo, hi)`` percentiles and clip, so one hot
+   pixel cannot squash the whole map.
+
+Documented safe results:
+
+* **Non-finite values** (NaN, +-inf) are *unknown*: they are left out of the statistics and
+  get nearness ``1.0`` (unknown is treated as near, the conservative choice); the returned
+  ``valid`` mask is False there. A map with no finite value raises :class:`InputError`.
+* **Constant maps** (max = min over the valid pixels) carry no ordering: every valid pixel
+  gets nearness ``0.5`` (neither clear nor touching) and ``degenerate`` is True.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ..errors import InputError
+
+CONSTANT_NEARNESS = 0.5
+"""Nearness given to every pixel of a constant (no-information) map."""
+
+UNKNOWN_NEARNESS = 1.0
+"""Nearness given to non-finite (unknown) pixels: conservative, treated as near."""
+
+
+@dataclass(frozen=True)
+class Normalised:
+    """A normalised map.
+
+    Attributes:
+        nearness: ``H x W`` float32 in ``[0, 1]``, 1 = near.
+        valid: ``H x W`` bool, False where the input was not finite.
+        lo, hi: the input values mapped to 0 and 1 (in the units of the inverse map).
+        degenerate: True when the valid values were constant (nearness is then 0.5).
+    """
+
+    nearness: np.ndarray
+    valid: np.ndarray
+    lo: float
+    hi: float
+    degenerate: bool
+
+
+def to_inverse(raw: np.ndarray, output: Literal["depth", "inverse_depth"]) -> np.ndarray:
+    """A float32 map that grows with nearness; non-finite input stays NaN.
+
+    ``output="depth"`` maps ``d -> 1 / d`` with ``d <= 0`` clamped to the smallest positive
+    finite depth of the map (a network's zero is "as near as it can say", not infinitely near).
+    """
+    a = np.asarray(raw, np.float32)
+    finite = np.isfinite(a)
+    if output == "inverse_depth":
+        return np.where(finite, a, np.nan).astype(np.float32)
+    if output != "depth":
+        raise InputError(f"unknown output convention '{output}' (expected 'depth' or 'inverse_depth')")
+    pos = finite & (a > 0)
+    if not pos.any():
+        if finite.any():  # all zero/negative: no scale at all -> constant map
+            return np.where(finite, np.float32(1.0), np.nan).astype(np.float32)
+        return np.full(a.shape, np.nan, np.float32)
+    floor = a[pos].min()
+    d = np.where(finite, np.maximum(a, floor), np.nan)
+    return (1.0 / d).astype(np.float32)
+
+
+def resize_map(a: np.ndarray, size_hw: tuple[int, int], interpolation: str = "bicubic") -> np.ndarray:
+    """Resize a float map to ``(H, W)`` (bicubic by default; NaN-aware: NaN pixels stay NaN, nearest)."""
+    import cv2
+
+    h, w = size_hw
+    a = np.asarray(a, np.float32)
+    if a.shape == (h, w):
+        return a.copy()
+    interp = {"bicubic": cv2.INTER_CUBIC, "bilinear": cv2.INTER_LINEAR, "nearest": cv2.INTER_NEAREST}[interpolation]
+    finite = np.isfinite(a)
+    if finite.all():
+        return cv2.resize(a, (w, h), interpolation=interp)
+    fill = float(np.nanmedian(a[finite])) if finite.any() else 0.0
+    out = cv2.resize(np.where(finite, a, fill).astype(np.float32), (w, h), interpolation=interp)
+    bad = cv2.resize((~finite).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+    out[bad] = np.nan
+    return out
+
+
+def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax",
+                percentile: tuple[float, float] = (2.0, 98.0)) -> tuple[float, float]:
+    """``(lo, hi)`` of the finite values: min/max, or the given percentiles (falls back to min/max if equal)."""
+    vals = np.asarray(a, np.float32)
+    vals = vals[np.isfinite(vals)]
+    if vals.size == 0:
+        raise InputError("depth map has no finite value (all NaN/inf)")
+    lo, hi = float(vals.min()), float(vals.max())
+    if method == "percentile":
+        p_lo, p_hi = percentile
+        if not 0 <= p_lo < p_hi <= 100:
+            raise InputError(f"percentile bounds must satisfy 0 <= lo < hi <= 100, got {percentile}")
+        plo, phi = (float(v) for v in np.percentile(vals, [p_lo, p_hi]))
+        if phi > plo:
+            lo, hi = plo, phi
+    elif method != "minmax":
+        raise InputError(f"unknown normalisation '{method}' (expected 'minmax' or 'percentile')")
+    return lo, hi
+
+
+def scale_range(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``clip((a - lo) / (hi - lo), 0, 1)``; ``0.5`` everywhere when ``hi <= lo``; NaN -> :data:`UNKNOWN_NEARNESS`."""
+    a = np.asarray(a, np.float32)
+    if hi > lo:
+        out = np.clip((a - lo) / (hi - lo), 0.0, 1.0)
+    else:
+        out = np.full(a.shape, CONSTANT_NEARNESS, np.float32)
+    return np.where(np.isfinite(a), out, UNKNOWN_NEARNESS).astype(np.float32)
+
+
+def normalise(inverse: np.ndarray, method: Literal["minmax", "percentile"] = "minmax",
+              percentile: tuple[float, float] = (2.0, 98.0)) -> Normalised:
+    """Nearness in ``[0, 1]`` from a map that grows with nearness (see the module notes)."""
+    a = np.asarray(inverse, np.float32)
+    if a.ndim != 2 or a.size == 0:
+        raise InputError(f"depth map must be a non-empty HxW array, got shape {a.shape}")
+    lo, hi = value_range(a, method, percentile)
+    return Normalised(scale_range(a, lo, hi), np.isfinite(a), lo, hi, not hi > lo)
+
+
+def to_nearness(raw: np.ndarray, output: Literal["depth", "inverse_depth"], size_hw: tuple[int, int] | None = None,
+                method: Literal["minmax", "percentile"] = "minmax",
+                percentile: tuple[float, float] = (2.0, 98.0)) -> Normalised:
+    """The whole chain for one map: :func:`to_inverse`, bicubic :func:`resize_map` to ``size_hw``, :func:`normalise`."""
+    inv = to_inverse(raw, output)
+    if size_hw is not None:
+        inv = resize_map(inv, size_hw)
+    return normalise(inv, method, percentile)
