@@ -27,7 +27,15 @@ from ..errors import ConfigError, InputError, ModelError
 from ..types import DepthMap, validate_image
 from . import normalise as nz
 from .specs import DepthModelSpec, check_input_shape, recognise_spec, squeeze_output
-from .uncertainty import TTAParams, apply_tta, dropout_nodes, enable_mc_dropout, invert_tta, mc_statistics, tta_schedule
+from .uncertainty import (
+    TTAParams,
+    apply_tta,
+    dropout_nodes,
+    enable_mc_dropout,
+    invert_tta,
+    mc_statistics,
+    tta_schedule,
+)
 
 UNKNOWN_SIGMA = 1.0
 """Sigma given to pixels whose depth is unknown (non-finite model output)."""
@@ -143,7 +151,10 @@ class DepthEstimator:
 
         raws = self.passes_raw(image01, timings)
         t0 = time.perf_counter()
-        inv_mu, inv_sigma = mc_statistics([nz.to_inverse(r, self.spec.output) for r in raws])
+        mu, sd = mc_statistics(raws)  # Alg. 1 in the model's own units
+        inv_mu = nz.to_inverse(mu, self.spec.output)
+        # sigma in inverse-depth units: the same for inverse models, delta method |d(1/d)| = sd / d^2 for depth
+        inv_sd = sd if self.spec.output == "inverse_depth" else sd * inv_mu**2
         t0 = _add(timings, "depth.uncertainty", t0)
 
         inv = nz.resize_map(inv_mu, frame_hw)
@@ -154,20 +165,17 @@ class DepthEstimator:
         unknown = ~np.isfinite(inv)
         sigma = np.zeros(frame_hw, np.float32)
         if self.passes > 1:
-            s = np.maximum(nz.resize_map(inv_sigma, frame_hw), 0.0)
-            if hi > lo:
+            s = np.maximum(nz.resize_map(inv_sd, frame_hw), 0.0)
+            if nz.has_spread(lo, hi):
                 sigma = (s / (hi - lo)).astype(np.float32)
             else:  # constant mean map: any spread at all means "no idea"
-                sigma = np.where(s > 0, UNKNOWN_SIGMA, 0.0).astype(np.float32)
+                sigma = np.where(s > 1e-6 * max(abs(lo), 1e-12), UNKNOWN_SIGMA, 0.0).astype(np.float32)
         sigma[unknown | ~np.isfinite(sigma)] = UNKNOWN_SIGMA
         metric = None
         if self.spec.metric:
-            stack = np.stack(raws)
-            finite = np.isfinite(stack)
-            depth = np.where(finite.all(axis=0), stack.mean(axis=0), np.nan).astype(np.float32)
-            metric = nz.resize_map(depth, frame_hw)
-            if np.isfinite(depth).any():  # bicubic overshoot stays within the source range
-                metric = np.clip(metric, np.nanmin(depth), np.nanmax(depth))
+            metric = nz.resize_map(mu, frame_hw)
+            if np.isfinite(mu).any():  # bicubic overshoot stays within the source range
+                metric = np.clip(metric, np.nanmin(mu), np.nanmax(mu))
             metric[~(metric > 0)] = np.nan
         _add(timings, "depth.postprocess", t0)
         return DepthMap(nearness=nearness, metric_m=metric, uncertainty=sigma, source=self.spec.name)

@@ -16,7 +16,7 @@ Documented safe results:
 * **Non-finite values** (NaN, +-inf) are *unknown*: they are left out of the statistics and
   get nearness ``1.0`` (unknown is treated as near, the conservative choice); the returned
   ``valid`` mask is False there. A map with no finite value raises :class:`InputError`.
-* **Constant maps** (max = min over the valid pixels) carry no ordering: every valid pixel
+* **Constant maps** (max = min over the valid pixels, up to a relative 1e-5) carry no ordering: every valid pixel
   gets nearness ``0.5`` (neither clear nor touching) and ``degenerate`` is True.
 """
 
@@ -95,6 +95,11 @@ def resize_map(a: np.ndarray, size_hw: tuple[int, int], interpolation: str = "bi
     return out
 
 
+def has_spread(lo: float, hi: float) -> bool:
+    """Whether ``[lo, hi]`` is a real range, not a constant map blurred by float rounding (relative 1e-5)."""
+    return hi - lo > 1e-5 * max(abs(lo), abs(hi)) + 1e-12
+
+
 def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax",
                 percentile: tuple[float, float] = (2.0, 98.0)) -> tuple[float, float]:
     """``(lo, hi)`` of the finite values: min/max, or the given percentiles (falls back to min/max if equal)."""
@@ -108,7 +113,7 @@ def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax
         if not 0 <= p_lo < p_hi <= 100:
             raise InputError(f"percentile bounds must satisfy 0 <= lo < hi <= 100, got {percentile}")
         plo, phi = (float(v) for v in np.percentile(vals, [p_lo, p_hi]))
-        if phi > plo:
+        if has_spread(plo, phi):
             lo, hi = plo, phi
     elif method != "minmax":
         raise InputError(f"unknown normalisation '{method}' (expected 'minmax' or 'percentile')")
@@ -118,7 +123,7 @@ def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax
 def scale_range(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """``clip((a - lo) / (hi - lo), 0, 1)``; ``0.5`` everywhere when ``hi <= lo``; NaN -> :data:`UNKNOWN_NEARNESS`."""
     a = np.asarray(a, np.float32)
-    if hi > lo:
+    if has_spread(lo, hi):
         out = np.clip((a - lo) / (hi - lo), 0.0, 1.0)
     else:
         out = np.full(a.shape, CONSTANT_NEARNESS, np.float32)
@@ -132,7 +137,7 @@ def normalise(inverse: np.ndarray, method: Literal["minmax", "percentile"] = "mi
     if a.ndim != 2 or a.size == 0:
         raise InputError(f"depth map must be a non-empty HxW array, got shape {a.shape}")
     lo, hi = value_range(a, method, percentile)
-    return Normalised(scale_range(a, lo, hi), np.isfinite(a), lo, hi, not hi > lo)
+    return Normalised(scale_range(a, lo, hi), np.isfinite(a), lo, hi, not has_spread(lo, hi))
 
 
 def to_nearness(raw: np.ndarray, output: Literal["depth", "inverse_depth"], size_hw: tuple[int, int] | None = None,

@@ -4,9 +4,9 @@ Alg. 1: run the model N times with dropout active, ``mu = mean(D_i)`` and the un
 ``sigma = sqrt(sum((D_i - mu)^2) / (N - 1))``. Two ways to make passes differ:
 
 * **MC dropout** (:func:`enable_mc_dropout`): for ONNX graphs that contain ``Dropout``
-  nodes, the graph is rewritten so each Dropout runs in training mode (its
-  ``training_mode`` input becomes a constant ``True``), so ONNX Runtime drops units on
-  every run. This is the seed's method.
+  nodes, a copy of the graph is written in which every Dropout is replaced by its
+  training-mode computation (random mask, inverted scaling), so ONNX Runtime drops units
+  on every run. This is the seed's method.
 * **Test-time augmentation** (:class:`TTAParams`), for models without dropout (FastDepth,
   the usual MiDaS / Depth Anything exports): pass 0 is the plain input; pass ``i >= 1``
   applies a horizontal flip on odd ``i``, a zoom-out by ``s ~ U(0.9, 1.0)`` with reflected
@@ -29,8 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, ModelError
-
-MC_TRAINING_FLAG = "clearway_mc_dropout_training"
 
 
 def mc_statistics(samples: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -128,36 +126,65 @@ def dropout_nodes(model_path: str | Path) -> int:
     return sum(1 for n in model.graph.node if n.op_type == "Dropout")
 
 
-def enable_mc_dropout(model_path: str | Path, out_path: str | Path, ratio: float | None = None) -> int:
-    """Write a copy of an ONNX model whose Dropout nodes stay active at inference; returns their count.
+def _ratio_of(node: object, initializers: dict[str, np.ndarray]) -> float:
+    """The drop probability of a Dropout node: its ratio input / attribute, else ONNX's default 0.5."""
+    if len(node.input) > 1 and node.input[1]:  # type: ignore[attr-defined]
+        name = node.input[1]  # type: ignore[attr-defined]
+        if name not in initializers:
+            raise ModelError(f"Dropout '{node.name}' takes its ratio from a computed tensor '{name}'; "  # type: ignore[attr-defined]
+                             "cannot rewrite it for MC dropout")
+        return float(initializers[name].reshape(-1)[0])
+    for a in node.attribute:  # type: ignore[attr-defined]
+        if a.name == "ratio":
+            return float(a.f)
+    return 0.5
 
-    Each Dropout (opset >= 12) gets ``training_mode = True`` as a constant initializer; ``ratio``
-    overrides the drop probability (default: the node's own, or ONNX's 0.5 if it has none).
-    Raises :class:`ModelError` if the graph has no Dropout or an opset below 12.
+
+def enable_mc_dropout(model_path: str | Path, out_path: str | Path, ratio: float | None = None) -> int:
+    """Write a copy of an ONNX model whose Dropout nodes drop units at inference; returns their count.
+
+    Each ``Dropout(X)`` becomes ``X * (RandomUniformLike(X) >= p) / (1 - p)`` — inverted dropout, the
+    training-mode behaviour of the ONNX operator — built from plain inference ops. (Setting the
+    node's ``training_mode`` input is not enough: ONNX Runtime's ``EliminateDropout`` optimisation
+    removes Dropout nodes that do not produce a graph output whatever that input says.)
+    ``ratio`` overrides ``p`` (default: the node's own, or ONNX's 0.5).
+    Raises :class:`ModelError` if the graph has no Dropout node, or one whose mask output is used.
     """
     import onnx
-    from onnx import TensorProto, helper
+    from onnx import TensorProto, helper, numpy_helper
 
     model = onnx.load(str(model_path))
-    opset = max((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), default=0)
-    nodes = [n for n in model.graph.node if n.op_type == "Dropout"]
-    if not nodes:
+    graph = model.graph
+    drops = [n for n in graph.node if n.op_type == "Dropout"]
+    if not drops:
         raise ModelError(f"{Path(model_path).name} has no Dropout node: MC dropout is impossible (use 'tta')")
-    if opset < 12:
-        raise ModelError(f"{Path(model_path).name}: MC dropout needs ONNX opset >= 12 (Dropout training_mode), "
-                         f"model has opset {opset}")
     if ratio is not None and not 0.0 <= ratio < 1.0:
         raise InputError(f"dropout ratio must be in [0, 1), got {ratio}")
-    inits = model.graph.initializer
-    inits.append(helper.make_tensor(MC_TRAINING_FLAG, TensorProto.BOOL, [], [True]))
-    if ratio is not None:
-        inits.append(helper.make_tensor(MC_TRAINING_FLAG + "_ratio", TensorProto.FLOAT, [], [float(ratio)]))
-    for n in nodes:
-        args = list(n.input) + [""] * (3 - len(n.input))
-        if ratio is not None:
-            args[1] = MC_TRAINING_FLAG + "_ratio"
-        args[2] = MC_TRAINING_FLAG
-        del n.input[:]
-        n.input.extend(args)
+    used = {i for n in graph.node for i in n.input} | {o.name for o in graph.output}
+    inits = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
+    new_nodes = []
+    for k, n in enumerate(graph.node):
+        if n.op_type != "Dropout":
+            new_nodes.append(n)
+            continue
+        if len(n.output) > 1 and n.output[1] and n.output[1] in used:
+            raise ModelError(f"Dropout '{n.name}' has its mask output in use; cannot rewrite it for MC dropout")
+        p = _ratio_of(n, inits) if ratio is None else float(ratio)
+        if not 0.0 <= p < 1.0:
+            raise ModelError(f"Dropout '{n.name}' has ratio {p}, outside [0, 1)")
+        tag = f"clearway_mc{k}"
+        graph.initializer.extend([helper.make_tensor(f"{tag}_p", TensorProto.FLOAT, [], [p]),
+                                  helper.make_tensor(f"{tag}_scale", TensorProto.FLOAT, [], [1.0 / (1.0 - p)])])
+        x = n.input[0]
+        new_nodes += [
+            helper.make_node("RandomUniformLike", [x], [f"{tag}_u"], name=f"{tag}_uniform"),
+            helper.make_node("Less", [f"{tag}_u", f"{tag}_p"], [f"{tag}_drop"], name=f"{tag}_less"),
+            helper.make_node("Not", [f"{tag}_drop"], [f"{tag}_keep"], name=f"{tag}_not"),
+            helper.make_node("Cast", [f"{tag}_keep"], [f"{tag}_mask"], to=TensorProto.FLOAT, name=f"{tag}_cast"),
+            helper.make_node("Mul", [x, f"{tag}_mask"], [f"{tag}_kept"], name=f"{tag}_mul"),
+            helper.make_node("Mul", [f"{tag}_kept", f"{tag}_scale"], [n.output[0]], name=f"{tag}_rescale"),
+        ]
+    del graph.node[:]
+    graph.node.extend(new_nodes)
     onnx.save(model, str(out_path))
-    return len(nodes)
+    return len(drops)
