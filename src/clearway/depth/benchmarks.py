@@ -1,0 +1,189 @@
+"""Micro-benchmarks of the depth concept (``clearway bench --micro``).
+
+Rows (all on one 640x480 frame, medians over many runs after warm-up, same process):
+
+* ``depth.fastdepth.1pass``: FastDepth int8 (LiteRT), one deterministic pass, pre/post included.
+* ``depth.fastdepth.tta<N>``: N-pass TTA uncertainty; ``ratio`` = one pass / N passes, the note
+  gives the overhead in percent (seed 003 claims 15 % for MC dropout).
+* ``detector.yolov8n``, ``depth.fastdepth.1thread``: the two models alone, one thread each.
+* ``depth.fusion+decision``: Alg. 3 + eq. 3.6-3.8 on frame-sized maps.
+* ``pipeline.sequential`` / ``pipeline.concurrent``: detector + FastDepth + fusion + decision
+  through :class:`~clearway.pipeline.Pipeline`; baseline = the sum of the two model medians,
+  ``ratio > 1`` means the frame takes less than that sum.
+
+Models come from ``clearway.models`` when present, else ``$CLEARWAY_FIXTURES/models`` (default
+``../shared/models``). The detector is ``clearway.detect.load_detector`` when that package exists;
+otherwise a minimal private YOLOv8 TFLite decoder below stands in (to be replaced after merge).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..timing import BenchRow, Stats, measure
+
+SEED_OVERHEAD = 0.15
+
+
+def _model(name: str, filename: str) -> Path | None:
+    try:
+        from ..models import resolve_model  # type: ignore[import-not-found]
+
+        return Path(resolve_model(name))
+    except Exception:
+        pass
+    root = Path(os.environ.get("CLEARWAY_FIXTURES", "../shared")) / "models" / filename
+    return root if root.is_file() else None
+
+
+def _frame() -> np.ndarray:
+    import cv2
+
+    root = Path(os.environ.get("CLEARWAY_FIXTURES", "../shared"))
+    img = cv2.imread(str(root / "data" / "depth" / "kitti_object" / "image_2" / "000001.png"))
+    if img is None:  # no fixture: a textured synthetic frame
+        rng = np.random.default_rng(0)
+        img = cv2.GaussianBlur((rng.random((480, 640, 3)) * 255).astype(np.uint8), (7, 7), 0)
+    return cv2.resize(img, (640, 480), interpolation=cv2.INTER_AREA)
+
+
+class _YoloTFLite:
+    """Minimal private stand-in for ``clearway.detect`` (YOLOv8 int8 TFLite, letterbox 640, NMS 0.45)."""
+
+    def __init__(self, path: Path, threads: int = 1, conf: float = 0.25):
+        from ..runtime import open_session
+
+        self.session = open_session(path, threads=threads)
+        self.conf = conf
+
+    def detect(self, image: np.ndarray) -> Any:
+        import cv2
+
+        from ..types import Detections
+
+        h, w = image.shape[:2]
+        r = 640 / max(h, w)
+        nh, nw = round(h * r), round(w * r)
+        top, left = (640 - nh) // 2, (640 - nw) // 2
+        canvas = np.full((640, 640, 3), 114, np.uint8)
+        canvas[top:top + nh, left:left + nw] = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
+        x = cv2.cvtColor(canvas, cv2.COLOR_BGR2RGB)[None].astype(np.float32) / 255.0
+        out = self.session.run([x])[0][0]  # [84, 8400], boxes normalised to the 640 input
+        scores = out[4:].max(axis=0)
+        keep = scores > self.conf
+        if not keep.any():
+            return Detections.empty()
+        cx, cy, bw, bh = (out[:4, keep] * 640).astype(np.float32)
+        boxes = np.stack([(cx - bw / 2 - left) / r, (cy - bh / 2 - top) / r, (cx + bw / 2 - left) / r,
+                          (cy + bh / 2 - top) / r], axis=1)
+        cls, sc = out[4:, keep].argmax(axis=0), scores[keep]
+        xywh = [[float(b[0]), float(b[1]), float(b[2] - b[0]), float(b[3] - b[1])] for b in boxes]
+        idx = cv2.dnn.NMSBoxesBatched(xywh, sc.tolist(), cls.tolist(), self.conf, 0.45)
+        idx = np.asarray(idx, int).reshape(-1)
+        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
+        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
+        return Detections(boxes[idx], sc[idx], cls[idx])
+
+
+def _detector(threads: int) -> Any:
+    path = _model("yolov8n", "yolov8n_full_integer_quant.tflite")
+    if path is None:
+        return None
+    try:
+        from ..detect import load_detector  # type: ignore[import-not-found]
+    except ImportError:
+        return _YoloTFLite(path, threads)
+    return load_detector(path, threads=threads)
+
+
+def _interleaved(tasks: dict[Any, Any], runs: int, warmup: int) -> dict[Any, Stats]:
+    """Time several functions in interleaved rounds (one sample of each per round, via ``measure``),
+    so that every one sees the same load on a shared, noisy machine."""
+    for fn in tasks.values():
+        measure(fn, runs=0, warmup=warmup)
+    samples: dict[Any, list[float]] = {k: [] for k in tasks}
+    for _ in range(runs):
+        for k, fn in tasks.items():
+            samples[k].append(measure(fn, runs=1, warmup=0).median)
+    return {k: Stats.of(v) for k, v in samples.items()}
+
+
+def run(quick: bool = False) -> list[BenchRow]:
+    """Benchmark rows (see the module docstring)."""
+    from ..config import FusionConfig
+    from ..pipeline import FunctionStage, Pipeline
+    from ..types import Frame, FrameResult
+    from .estimator import load_depth_estimator
+    from .stage import DepthStage, FusionStage
+
+    fd = _model("fastdepth", "fast_depth_224.tflite")
+    if fd is None:
+        warnings.warn("depth benchmarks skipped: fast_depth_224.tflite not found", stacklevel=2)
+        return []
+    runs, warmup = (15, 3) if quick else (80, 10)
+    frame = _frame()
+    rows: list[BenchRow] = []
+
+    ests = {1: load_depth_estimator(fd, threads=2)}
+    for n in (2,) if quick else (2, 3, 5):
+        ests[n] = load_depth_estimator(fd, threads=2, passes=n, uncertainty="tta")
+    st = _interleaved({n: (lambda e=e: e.estimate(frame)) for n, e in ests.items()}, runs, warmup)
+    base = st[1]
+    rows.append(BenchRow("depth.fastdepth.1pass", base, note="FastDepth int8, 2 threads, 640x480, pre/post incl."))
+    for n in list(ests)[1:]:
+        over = st[n].median / base.median - 1
+        rows.append(BenchRow(f"depth.fastdepth.tta{n}", st[n], baseline="depth.fastdepth.1pass",
+                             ratio=base.median / st[n].median,
+                             note=f"overhead {over:+.0%} vs one pass (seed 003 claims +{SEED_OVERHEAD:.0%})"))
+
+    det = _detector(threads=1)
+    if det is None:
+        warnings.warn("pipeline benchmark skipped: yolov8n_full_integer_quant.tflite not found", stacklevel=2)
+        return rows
+    depth1 = load_depth_estimator(fd, threads=1)
+    fcfg = FusionConfig(enabled=True)
+    fusion = FusionStage(fcfg)
+    probe = FrameResult(Frame(frame))
+    probe.detections, probe.depth = det.detect(frame), depth1.estimate(frame)
+    rows.append(BenchRow("depth.fusion+decision", measure(lambda: fusion(probe), runs=runs, warmup=warmup),
+                         note=f"Alg. 3 + eq. 3.6-3.8 at 640x480, {len(probe.detections)} boxes"))
+
+    def detect_stage(result: FrameResult) -> None:
+        result.detections = det.detect(result.frame.image)
+
+    pipes = {c: Pipeline(perception=[FunctionStage("detector", detect_stage), DepthStage(depth1)],
+                         mapping=[FusionStage(fcfg)], concurrent=c) for c in (False, True)}
+    fr = Frame(frame)
+    tasks = {"det": lambda: det.detect(frame), "depth": lambda: depth1.estimate(frame),
+             "seq": lambda: pipes[False].process(fr), "conc": lambda: pipes[True].process(fr)}
+    st = _interleaved(tasks, runs, warmup)
+    for p in pipes.values():
+        p.close()
+    t_det, t_dep = st["det"], st["depth"]
+    total = t_det.median + t_dep.median
+    rows.append(BenchRow("detector.yolov8n", t_det, note=f"{type(det).__name__}, 1 thread, 640x480"))
+    rows.append(BenchRow("depth.fastdepth.1thread", t_dep, note="FastDepth, 1 thread"))
+    for key, name in (("seq", "pipeline.sequential"), ("conc", "pipeline.concurrent")):
+        s = st[key]
+        rows.append(BenchRow(name, s, baseline="detector.yolov8n + depth.fastdepth.1thread", ratio=total / s.median,
+                             note=f"detector+depth+fusion+decision; frame {'<' if s.median < total else '>='} "
+                                  f"sum of model medians ({total:.1f} ms)"))
+    return rows
+
+
+def main() -> None:  # pragma: no cover - manual use
+    import sys
+
+    for r in run(quick="--quick" in sys.argv):
+        s: Stats = r.stats
+        ratio = "" if r.ratio is None else f" ratio {r.ratio:.2f}"
+        print(f"{r.name:28s} median {s.median:7.2f} ms  p95 {s.p95:7.2f}  n {s.n}{ratio}  {r.note}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
