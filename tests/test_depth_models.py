@@ -14,7 +14,7 @@ from clearway.depth import load_depth_estimator
 from clearway.depth.estimator import UNKNOWN_SIGMA
 from clearway.depth.normalise import CONSTANT_NEARNESS, UNKNOWN_NEARNESS
 from clearway.depth.specs import IMAGENET_MEAN, IMAGENET_STD, get_spec, recognise_spec
-from clearway.depth.uncertainty import dropout_nodes, mc_statistics
+from clearway.depth.uncertainty import TTAParams, apply_tta, dropout_nodes, invert_tta, mc_statistics, tta_schedule
 from clearway.errors import ConfigError, InputError, ModelError
 
 from conftest import shared_path
@@ -232,3 +232,19 @@ def test_fastdepth_tta_uncertainty(fastdepth):
     d1, d3 = fastdepth.estimate(img), tta.estimate(img)
     assert d1.uncertainty.max() == 0 and d3.uncertainty.mean() > 0
     assert np.abs(d3.nearness - d1.nearness).mean() < 0.1  # the mean of passes stays close to one pass
+
+
+@pytest.mark.parametrize("params", [TTAParams(flip=True), TTAParams(scale=0.9), TTAParams(flip=True, scale=0.93)])
+def test_tta_outputs_are_mapped_back_onto_the_input_pixels(params):
+    """An identity 'model' (output = red channel): undoing the augmentation gives the input back."""
+    yy, xx = np.mgrid[0:224, 0:224].astype(np.float32)
+    img = np.stack([xx / 223, yy / 223, np.zeros_like(xx)], axis=2)  # smooth, asymmetric
+    back = invert_tta(apply_tta(img, params)[..., 0], params)
+    assert back.shape == (224, 224)
+    assert np.abs(back - img[..., 0])[4:-4, 4:-4].max() < 0.01
+
+
+def test_tta_schedule_is_reproducible_and_starts_with_the_plain_input():
+    a, b = tta_schedule(5, seed=3), tta_schedule(5, seed=3)
+    assert a == b and a[0].identity and a[1].flip and not a[2].flip and a[2].scale < 1.0
+    assert all(0.9 <= p.scale <= 1.0 and 0.9 <= p.gain <= 1.1 and abs(p.bias) <= 0.05 for p in a)

@@ -235,9 +235,13 @@ def load_depth_estimator(model: str | Path, *, spec: str | None = None, threads:
         if path.suffix.lower() != ".onnx":
             raise ModelError(f"{path.name}: MC dropout needs an ONNX graph with Dropout nodes (use 'tta')")
         tmp = tempfile.TemporaryDirectory(prefix="clearway-mc-")
-        mc_path = Path(tmp.name) / path.name
-        enable_mc_dropout(path, mc_path, dropout_ratio)
-        mc_session = open_session(mc_path, threads=threads, providers=providers)
+        try:
+            mc_path = Path(tmp.name) / path.name
+            enable_mc_dropout(path, mc_path, dropout_ratio)
+            mc_session = open_session(mc_path, threads=threads, providers=providers)
+        except BaseException:
+            tmp.cleanup()
+            raise
     est = DepthEstimator(session, model_spec, normalise=normalise, percentile=percentile, passes=passes,
                          uncertainty=mode, mc_session=mc_session, seed=seed)
     est._tmp = tmp
