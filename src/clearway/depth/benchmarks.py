@@ -156,11 +156,12 @@ def run(quick: bool = False) -> list[BenchRow]:
     def detect_stage(result: FrameResult) -> None:
         result.detections = det.detect(result.frame.image)
 
+    conc: list[dict[str, float]] = []
     pipes = {c: Pipeline(perception=[FunctionStage("detector", detect_stage), DepthStage(depth1)],
                          mapping=[FusionStage(fcfg)], concurrent=c) for c in (False, True)}
     fr = Frame(frame)
     tasks = {"det": lambda: det.detect(frame), "depth": lambda: depth1.estimate(frame),
-             "seq": lambda: pipes[False].process(fr), "conc": lambda: pipes[True].process(fr)}
+             "seq": lambda: pipes[False].process(fr), "conc": lambda: conc.append(pipes[True].process(fr).timings)}
     st = _interleaved(tasks, runs, warmup)
     for p in pipes.values():
         p.close()
@@ -168,11 +169,14 @@ def run(quick: bool = False) -> list[BenchRow]:
     total = t_det.median + t_dep.median
     rows.append(BenchRow("detector.yolov8n", t_det, note=f"{type(det).__name__}, 1 thread, 640x480"))
     rows.append(BenchRow("depth.fastdepth.1thread", t_dep, note="FastDepth, 1 thread"))
+    # within each concurrent frame: frame time / (detector stage + depth stage time of that frame)
+    overlap = float(np.median([t["total"] / (t["detector"] + t["depth"]) for t in conc]))
     for key, name in (("seq", "pipeline.sequential"), ("conc", "pipeline.concurrent")):
         s = st[key]
+        extra = f"; in-frame total = {overlap:.2f} x (detector + depth stage times)" if key == "conc" else ""
         rows.append(BenchRow(name, s, baseline="detector.yolov8n + depth.fastdepth.1thread", ratio=total / s.median,
                              note=f"detector+depth+fusion+decision; frame {'<' if s.median < total else '>='} "
-                                  f"sum of model medians ({total:.1f} ms)"))
+                                  f"sum of model medians ({total:.1f} ms){extra}"))
     return rows
 
 
