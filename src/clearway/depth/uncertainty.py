@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ModelError
+from ..errors import InputError, ModelError, require
 
 
 def mc_statistics(samples: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -116,11 +116,14 @@ def invert_tta(out: np.ndarray, p: TTAParams) -> np.ndarray:
 
 
 def dropout_nodes(model_path: str | Path) -> int:
-    """Number of ``Dropout`` nodes in an ONNX graph (0 for other formats)."""
+    """Number of ``Dropout`` nodes in an ONNX graph (0 for other formats, or when ``onnx`` is not installed)."""
     path = Path(model_path)
     if path.suffix.lower() != ".onnx":
         return 0
-    import onnx
+    try:
+        import onnx
+    except ImportError:
+        return 0
 
     model = onnx.load(str(path), load_external_data=False)
     return sum(1 for n in model.graph.node if n.op_type == "Dropout")
@@ -150,7 +153,7 @@ def enable_mc_dropout(model_path: str | Path, out_path: str | Path, ratio: float
     ``ratio`` overrides ``p`` (default: the node's own, or ONNX's 0.5).
     Raises :class:`ModelError` if the graph has no Dropout node, or one whose mask output is used.
     """
-    import onnx
+    onnx = require("onnx", "onnx", "MC-dropout graph rewriting")
     from onnx import TensorProto, helper, numpy_helper
 
     model = onnx.load(str(model_path))

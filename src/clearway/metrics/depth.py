@@ -17,7 +17,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,7 @@ def depth_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = No
     Raises :class:`InputError` for shape mismatches and when no valid GT pixel (with a finite,
     positive prediction) is left.
     """
-    from scipy.stats import spearmanr
-
+    spearmanr = require("scipy.stats", "eval", "Spearman rank correlation").spearmanr
     p = np.asarray(pred, np.float64)
     g = np.asarray(gt, np.float64)
     if p.shape != g.shape:
