@@ -113,3 +113,17 @@ def test_metrics_bad_input():
         depth_metrics(np.full((3, 3), np.nan), np.ones((3, 3)))
     m = depth_metrics(np.ones((2, 2)), np.array([[1.0, 2.0], [3.0, 4.0]]), mask=np.array([[1, 1], [0, 0]], bool))
     assert m.n == 2
+
+
+def test_per_metric_functions_used_by_eval():
+    from clearway.metrics.depth import abs_rel, delta1, median_scale, rmse, spearman
+
+    p, g = np.array([1.0, 2.5, 3.0]), np.array([1.0, 2.0, 4.0])
+    assert abs_rel(p, g) == pytest.approx((0 + 0.25 + 0.25) / 3)
+    assert rmse(p, g) == pytest.approx(np.sqrt(1.25 / 3))
+    assert delta1(p, g) == pytest.approx(1 / 3) and delta1(p, g, threshold=1.5) == 1.0
+    assert spearman(p, g) == pytest.approx(1.0) and spearman(-p, g) == pytest.approx(-1.0)
+    assert np.isnan(spearman(np.ones(3), g))
+    assert median_scale(p, g) == pytest.approx(2.0 / 2.5)
+    with pytest.raises(InputError):
+        abs_rel(np.zeros(0), np.zeros(0))

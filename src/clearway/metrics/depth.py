@@ -6,7 +6,9 @@ Conventions: ``pred`` and ``gt`` are ``H x W`` depth maps that **grow with dista
 ``scaling="median"``: ``pred *= median(gt) / median(pred)`` over the valid pixels (the
 usual protocol for scale-ambiguous monocular depth). An inverse-depth prediction (MiDaS,
 Depth Anything, or clearway's nearness) is passed with ``pred_kind="inverse"`` and is turned
-into depth as ``1 / pred`` first. Spearman's rank correlation (``scipy.stats.spearmanr``) is
+into depth as ``1 / pred`` first. The per-metric functions (:func:`abs_rel`, :func:`rmse`,
+:func:`delta1`, :func:`spearman`) take arrays of already-valid pixels (what ``clearway.eval`` calls).
+Spearman's rank correlation (``scipy.stats.spearmanr``) is
 invariant to any monotone rescaling, so it measures depth *ordering* (seed 002 reports 0.83).
 """
 
@@ -35,6 +37,48 @@ class DepthMetrics:
         return asdict(self)
 
 
+def _pair(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    p, g = np.asarray(pred, np.float64).ravel(), np.asarray(gt, np.float64).ravel()
+    if p.shape != g.shape:
+        raise InputError(f"prediction has {p.size} values, GT {g.size}")
+    if p.size == 0:
+        raise InputError("no valid pixel to score")
+    return p, g
+
+
+def abs_rel(pred: np.ndarray, gt: np.ndarray) -> float:
+    """``mean(|pred - gt| / gt)`` over already-valid pixels (1-D or same-shape arrays)."""
+    p, g = _pair(pred, gt)
+    return float(np.mean(np.abs(p - g) / g))
+
+
+def rmse(pred: np.ndarray, gt: np.ndarray) -> float:
+    """``sqrt(mean((pred - gt)^2))`` in GT units."""
+    p, g = _pair(pred, gt)
+    return float(np.sqrt(np.mean((p - g) ** 2)))
+
+
+def delta1(pred: np.ndarray, gt: np.ndarray, threshold: float = 1.25) -> float:
+    """Share of pixels with ``max(pred/gt, gt/pred) < threshold``."""
+    p, g = _pair(pred, gt)
+    return float(np.mean(np.maximum(p / g, g / p) < threshold))
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman rank correlation (``scipy.stats.spearmanr``); NaN when either side is constant."""
+    x, y = _pair(a, b)
+    if x.size < 2 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return float("nan")
+    stats = require("scipy.stats", "eval", "Spearman rank correlation")
+    return float(stats.spearmanr(x, y).statistic)
+
+
+def median_scale(pred: np.ndarray, gt: np.ndarray) -> float:
+    """The median-scaling factor ``median(gt) / median(pred)`` for scale-ambiguous predictions."""
+    p, g = _pair(pred, gt)
+    return float(np.median(g) / np.median(p))
+
+
 def valid_mask(gt: np.ndarray, mask: np.ndarray | None = None, min_depth: float = 1e-3,
                max_depth: float | None = None) -> np.ndarray:
     """GT pixels that carry a depth: finite, ``> min_depth``, ``<= max_depth`` and inside ``mask``."""
@@ -59,7 +103,6 @@ def depth_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = No
     Raises :class:`InputError` for shape mismatches and when no valid GT pixel (with a finite,
     positive prediction) is left.
     """
-    spearmanr = require("scipy.stats", "eval", "Spearman rank correlation").spearmanr
     p = np.asarray(pred, np.float64)
     g = np.asarray(gt, np.float64)
     if p.shape != g.shape:
@@ -79,17 +122,9 @@ def depth_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = No
     pv, gv = pv[keep], gv[keep]
     scale = 1.0
     if scaling == "median":
-        scale = float(np.median(gv) / np.median(pv))
+        scale = median_scale(pv, gv)
         pv = pv * scale
     elif scaling != "none":
         raise InputError(f"scaling must be 'median' or 'none', got {scaling!r}")
-    ratio = np.maximum(pv / gv, gv / pv)
-    rho = float(spearmanr(pv, gv).statistic) if pv.size > 1 and np.ptp(pv) > 0 and np.ptp(gv) > 0 else float("nan")
-    return DepthMetrics(
-        abs_rel=float(np.mean(np.abs(pv - gv) / gv)),
-        rmse=float(np.sqrt(np.mean((pv - gv) ** 2))),
-        delta1=float(np.mean(ratio < 1.25)),
-        spearman=rho,
-        n=int(pv.size),
-        scale=scale,
-    )
+    return DepthMetrics(abs_rel=abs_rel(pv, gv), rmse=rmse(pv, gv), delta1=delta1(pv, gv), spearman=spearman(pv, gv),
+                        n=int(pv.size), scale=scale)
