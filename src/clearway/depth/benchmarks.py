@@ -91,7 +91,7 @@ class _YoloTFLite:
 
 
 def _detector(threads: int) -> Any:
-    path = _model("yolov8n", "yolov8n_full_integer_quant.tflite")
+    path = _model("clearway-yolov8n-int8-tflite", "yolov8n_full_integer_quant.tflite")
     if path is None:
         return None
     try:
@@ -121,7 +121,7 @@ def run(quick: bool = False) -> list[BenchRow]:
     from .estimator import load_depth_estimator
     from .stage import DepthStage, FusionStage
 
-    fd = _model("fastdepth", "fast_depth_224.tflite")
+    fd = _model("clearway-fastdepth-224", "fast_depth_224.tflite")
     if fd is None:
         warnings.warn("depth benchmarks skipped: fast_depth_224.tflite not found", stacklevel=2)
         return []
