@@ -232,16 +232,6 @@ def test_cli_bad_inputs_before_processing(tmp_path, args, match):
     assert "frames processed" not in res.output
 
 
-def test_cli_unbuilt_stage_is_reported(tmp_path):
-    try:
-        import clearway.detect  # noqa: F401
-    except ImportError:
-        res = cli(write_avi(tmp_path / "v.avi", 2), "--model", "yolov8n", "--jsonl", tmp_path / "o.jsonl")
-        assert res.exit_code == 3 and "not built" in res.output
-    else:
-        pytest.skip("the detector is merged; test_e2e_real_detector_model covers --model")
-
-
 def test_sigterm_finalises_video_and_log(tmp_path):
     video = shared_path(*VIDEO)
     conf = tmp_path / "slow.toml"

@@ -14,33 +14,23 @@ from collections.abc import Callable
 from typing import Any
 
 from .config import Config
-from .errors import ConfigError, NotBuiltError
+from .errors import ConfigError
 from .pipeline import Pipeline, Stage
 
-# (group, "module:function") in run order within each group.
-BUILDERS: tuple[tuple[str, str], ...] = (
-    ("perception", "clearway.detect.stage:build"),
-    ("perception", "clearway.depth.stage:build"),
-    ("perception", "clearway.stereo.stage:build_disparity"),
-    ("mapping", "clearway.stereo.stage:build_distance"),
-    ("mapping", "clearway.depth.stage:build_fusion"),
-    ("mapping", "clearway.grid.stage:build"),
-    ("reasoning", "clearway.stereo.stage:build_collision"),
-    ("reasoning", "clearway.reasoning.stage:build"),
-    ("outputs", "clearway.speech.stage:build"),
-    ("outputs", "clearway.io.outputs:build"),
+# (group, "module:function", config section whose ``enabled`` gates the import) in run order.
+# A section of None means the builder itself decides (it returns None when nothing is asked for).
+BUILDERS: tuple[tuple[str, str, str | None], ...] = (
+    ("perception", "clearway.detect.stage:build", "detector"),
+    ("perception", "clearway.depth.stage:build", "depth"),
+    ("perception", "clearway.stereo.stage:build_disparity", "stereo"),
+    ("mapping", "clearway.stereo.stage:build_distance", "stereo"),
+    ("mapping", "clearway.depth.stage:build_fusion", "fusion"),
+    ("mapping", "clearway.grid.stage:build", "grid"),
+    ("reasoning", "clearway.stereo.stage:build_collision", "collision"),
+    ("reasoning", "clearway.reasoning.stage:build", "reasoning"),
+    ("outputs", "clearway.speech.stage:build", "speech"),
+    ("outputs", "clearway.io.outputs:build", None),
 )
-
-
-# the config section whose ``enabled`` flag asks for a builder
-_SECTION_OF = {
-    "clearway.detect.stage:build": "detector",
-    "clearway.depth.stage:build": "depth",
-    "clearway.stereo.stage:build_disparity": "stereo",
-    "clearway.depth.stage:build_fusion": "fusion",
-    "clearway.stereo.stage:build_collision": "collision",
-    "clearway.speech.stage:build": "speech",
-}
 
 
 def resolve(spec: str) -> Callable[..., Any]:
@@ -51,14 +41,10 @@ def resolve(spec: str) -> Callable[..., Any]:
     try:
         module = importlib.import_module(mod_name)
     except ModuleNotFoundError as exc:
-        if exc.name and mod_name.startswith(exc.name) and mod_name.startswith("clearway."):
-            raise NotBuiltError(f"{mod_name} is not built yet") from exc
         raise ConfigError(f"cannot import stage module '{mod_name}': {exc}") from exc
     try:
         return getattr(module, attr)
     except AttributeError:
-        if mod_name.startswith("clearway."):
-            raise NotBuiltError(f"{spec} is not built yet") from None
         raise ConfigError(f"'{mod_name}' has no attribute '{attr}'") from None
 
 
@@ -66,15 +52,10 @@ def build_pipeline(config: Config | None = None) -> Pipeline:
     """Build every stage the config enables, in the order of :data:`BUILDERS`."""
     config = config or Config()
     groups: dict[str, list[Stage]] = {"perception": [], "mapping": [], "reasoning": [], "outputs": []}
-    for group, spec in BUILDERS:
-        try:
-            builder = resolve(spec)
-        except NotBuiltError:
-            section = _SECTION_OF.get(spec)
-            if section is not None and getattr(config, section).enabled:
-                raise NotBuiltError(f"[{section}] is enabled but {spec} is not built yet") from None
+    for group, spec, section in BUILDERS:
+        if section is not None and not getattr(config, section).enabled:
             continue
-        stage = builder(config)
+        stage = resolve(spec)(config)
         if stage is not None:
             groups[group].append(stage)
     for extra in config.pipeline.extra_stages:

@@ -1,4 +1,4 @@
-"""Shared CLI plumbing: config options, error reporting, the not-built marker."""
+"""Shared CLI plumbing: config options and error reporting."""
 
 from __future__ import annotations
 
@@ -50,15 +50,3 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             sys.exit(2)
 
     return wrapper
-
-
-def not_built(name: str, issue: int, help_text: str) -> click.Command:
-    """A placeholder subcommand that says it is not built and exits non-zero."""
-
-    @click.command(name=name, help=f"{help_text} [not built yet]",
-                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-    @handle_errors
-    def _cmd() -> None:
-        raise NotBuiltError(f"'clearway {name}' is planned (issue #{issue}) but not implemented in this version")
-
-    return _cmd
