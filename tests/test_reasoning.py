@@ -276,6 +276,9 @@ def test_tie_follows_grid_direction_else_left():
     (objs(("left", "near", "car", 0.9, 0.9)), [HazardWarning("collision", "caution")],
      {"grid_direction": Decision(Action.TURN_RIGHT, "x")},
      Action.TURN_RIGHT, "proposal:grid_direction", Severity.WARNING),
+    # a collision WARNING about a car beside the ego path (left zone) only cautions
+    (objs(("left", "medium", "car", 0.9, 0.9)), [HazardWarning("collision", "warning", distance_m=8.0, object_index=0)],
+     {}, Action.CAUTION, "collision_caution", Severity.ADVISORY),
     # collision caution outranks side obstacles
     (objs(("left", "near", "car", 0.9, 0.9)), [HazardWarning("collision", "caution", object_index=0)], {},
      Action.CAUTION, "collision_caution", Severity.ADVISORY),
@@ -412,3 +415,14 @@ def test_decide_never_raises(items, warns, props, hazard):
     assert isinstance(d, Decision) and d.message and d.reasons and d.rule
     if hazard:
         assert d.action is Action.STOP and d.rule == "ground_hazard"
+
+
+def test_collision_zones_config_widens_the_ego_path():
+    from clearway.config import ReasoningConfig
+
+    warn = [HazardWarning("collision", "warning", distance_m=8.0, object_index=0)]
+    left_car = objs(("left", "medium", "car", 0.9, 0.9))
+    assert decide(left_car, warnings=warn).action is Action.CAUTION
+    wide = ReasoningConfig(collision_zones=["left", "center", "right"])
+    d = decide(left_car, warnings=warn, config=wide)
+    assert d.action is Action.STOP and d.rule == "collision_warning"

@@ -185,6 +185,9 @@ class ReasoningConfig(_Section):
         "caution", description="Center objects with unknown distance: advise caution, treat as Medium, or ignore")
     hazard: Literal["seed", "ground_plane", "off"] = "seed"
     hazard_threshold: float = Field(0.25, ge=0, le=1, description="seed rule: bottom - mid gap that flags a drop")
+    collision_zones: list[Literal["left", "center", "right"]] = Field(
+        default_factory=lambda: ["center"],
+        description="zones in the ego path: a collision WARNING there stops; elsewhere it only cautions")
     plane_threshold: float = Field(
         0.25, gt=0, le=1, description="ground_plane: relative nearness deficit of the mid strip that flags a drop")
     hazard_stride: int = Field(1, ge=1, le=16, description="sample every n-th pixel of the hazard strips")

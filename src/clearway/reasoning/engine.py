@@ -10,7 +10,9 @@ the reasons of lower rules that also fired are kept as ``"also: ..."``):
 ====  =====================  ===========================================  =============  ===========
  1    ground_hazard          ground check hazard / warning kind            STOP           CRITICAL
                              ``ground_drop``
- 2    collision_warning      a warning at level WARNING                    STOP           CRITICAL
+ 2    collision_warning      a warning at level WARNING about an object     STOP           CRITICAL
+                             in the ego path (``collision_zones``, default
+                             Center) or about no particular object
  3    proposal:<key>         a proposal STOP with severity CRITICAL         STOP           CRITICAL
  4    center_blocked         Center objects at Near/Medium                 TURN to the    WARNING
                                                                           lower-risk side
@@ -20,7 +22,8 @@ the reasons of lower rules that also fired are kept as ``"also: ..."``):
  6    proposal:<key>         a proposal TURN_LEFT / TURN_RIGHT             that turn      WARNING
  7    center_unknown         Center objects of unknown distance            CAUTION        ADVISORY
                              (``unknown_policy = "caution"``)
- 8    collision_caution      a warning at level CAUTION                    CAUTION        ADVISORY
+ 8    collision_caution      a warning at level CAUTION, or a WARNING      CAUTION        ADVISORY
+                             about an object outside the ego path
  9    side_obstacle          Near objects on one side only                 SLIGHT away    ADVISORY
       side_obstacles         Near objects on both sides                    CAUTION        ADVISORY
 10    proposal:<key>         a proposal CAUTION / SLIGHT_*                 that action    ADVISORY
@@ -146,7 +149,12 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
     def _wkey(w: HazardWarning) -> float:
         return w.distance_m if w.distance_m is not None and np.isfinite(w.distance_m) else np.inf
 
-    hard = sorted((w for w in warnings if w.kind != "ground_drop" and w.level is WarningLevel.WARNING), key=_wkey)
+    def in_path(w: HazardWarning) -> bool:
+        i = w.object_index
+        return i is None or not 0 <= i < len(objects) or objects.zone[i] in cfg.collision_zones
+
+    collisions = [w for w in warnings if w.kind != "ground_drop"]
+    hard = sorted((w for w in collisions if w.level is WarningLevel.WARNING and in_path(w)), key=_wkey)
     if hard:
         w = hard[0]
         obj = noun_of(w.object_index)
@@ -222,7 +230,8 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
                               Severity.ADVISORY, "center_unknown"))
 
     # 8. collision caution
-    soft = sorted((w for w in warnings if w.kind != "ground_drop" and w.level is WarningLevel.CAUTION), key=_wkey)
+    soft = sorted((w for w in collisions if w.level is WarningLevel.CAUTION
+                   or (w.level is WarningLevel.WARNING and not in_path(w))), key=_wkey)
     if soft:
         fired.append(Decision(Action.CAUTION, say.say("collision_caution", obj=noun_of(soft[0].object_index)),
                               tuple(f"warning {w.kind}: {w.message or w.level.value}" for w in soft),
