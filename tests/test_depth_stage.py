@@ -93,17 +93,3 @@ def test_fastdepth_quality_on_shared_gt():
     assert np.mean([m.delta1 for m in outdoor]) < min(nyu.delta1, tum.delta1)
 
 
-def test_benchmark_stand_in_detector_finds_kitti_cars(monkeypatch):
-    """The private YOLOv8 TFLite decoder used by the depth benchmark (until clearway.detect is merged)."""
-    from clearway.depth import benchmarks
-
-    monkeypatch.setenv("CLEARWAY_FIXTURES", str(shared_path()))
-    det = benchmarks._YoloTFLite(shared_path("models", "yolov8n_full_integer_quant.tflite"), threads=2)
-    image = cv2.imread(str(shared_path("data", "depth", "kitti_object", "image_2", "000001.png")))
-    dets = det.detect(image)
-    assert len(dets) >= 1 and 2 in set(dets.class_id.tolist())  # COCO class 2 = car
-    h, w = image.shape[:2]
-    assert (dets.xyxy[:, [0, 2]] <= w).all() and (dets.xyxy[:, [1, 3]] <= h).all()
-    gt = kitti_detections(shared_path("data", "depth", "kitti_object", "label_2", "000001.txt")).xyxy[1]  # "Car"
-    best = dets.xyxy[np.argmin(np.abs(dets.xyxy - gt).sum(axis=1))]
-    assert np.abs(best - gt).max() < 8  # the labelled car (387.6, 181.5, 423.8, 203.1) is found within pixels

@@ -167,6 +167,10 @@ def test_cli_list_info_verify_fetch(cache, tmp_path, monkeypatch):
     junk.write_bytes(b"junk")
     out = r.invoke(models_cli, ["verify", str(junk)])
     assert out.exit_code == 2 and "checksum mismatch" in out.output
+    unknown = tmp_path / "truncated.onnx"  # no registry checksum: the load check still catches it
+    unknown.write_bytes(shared_path("models", "FastestDet.onnx").read_bytes()[:1024])
+    out = r.invoke(models_cli, ["verify", str(unknown)])
+    assert out.exit_code == 2 and "cannot load ONNX model" in out.output
     src = shared_path("models", "FastestDet.onnx").as_uri()
     out = r.invoke(models_cli, ["fetch", "clearway-fastestdet", "--url", src])
     assert out.exit_code == 0 and (cache / "FastestDet.onnx").is_file()

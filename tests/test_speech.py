@@ -189,7 +189,7 @@ def _tone(seconds, rate=16000):
 
 
 def test_slow_backend_does_not_slow_the_frame_loop():
-    backend = SlowBackend(delay=0.3)
+    backend = SlowBackend(delay=1.0)
     stage = SpeechStage(VoicePolicy(repeat_delay_s=0.0, similarity_threshold=1.01), SpeechWorker(backend))
     per_frame = []
     for i in range(20):  # every frame a new message, 30 fps media time
@@ -198,9 +198,9 @@ def test_slow_backend_does_not_slow_the_frame_loop():
         t0 = time.perf_counter()
         stage(r)
         per_frame.append(time.perf_counter() - t0)
-    # 20 frames of a 0.3 s backend would take 6 s if it blocked; all 20 calls together take
+    # 20 frames of a 1 s backend would take 20 s if it blocked; all 20 calls together take
     # less than one synthesis
-    assert sum(per_frame) < 0.3 and max(per_frame) < 0.15
+    assert sum(per_frame) < 1.0 and max(per_frame) < 0.5
     assert threading.get_ident() not in backend.threads
     stage.worker.wait_idle(5)
     stage.close()

@@ -70,7 +70,7 @@ def fetch_cmd(name: str, url: str | None, force: bool) -> None:
     click.echo(f"{path}" + ("" if entry.sha256 else "  (no pinned sha256: not verified)"))
 
 
-@command.command(name="verify", help="Check a model file against its registry sha256 (or --sha256).")
+@command.command(name="verify", help="Check a model file against its registry sha256 (or --sha256) and that it loads.")
 @click.argument("path", type=click.Path(dir_okay=False))
 @click.option("--sha256", "sha", default=None, help="expected sha256")
 @handle_errors
@@ -79,8 +79,10 @@ def verify_cmd(path: str, sha: str | None) -> None:
 
     from ..models import verify
     from ..models.registry import find_entry_by_filename
+    from ..runtime import open_session
 
     digest = verify(path, sha)
+    open_session(path)  # a ModelError (exit 2) when the file is not a loadable model, whatever its checksum
     entry = find_entry_by_filename(Path(path).name)
     if sha or (entry is not None and entry.sha256):
         click.echo(f"OK {digest}  {path}")

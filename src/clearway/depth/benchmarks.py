@@ -12,7 +12,7 @@ Rows (all on one 640x480 frame, medians over many runs after warm-up, same proce
   ``ratio > 1`` means the frame takes less than that sum.
 
 Models come from ``clearway.models`` when present, else ``$CLEARWAY_FIXTURES/models`` (default
-``../shared/models``). The detector is ``clearway.detect.load_detector`` when that package exists;
+``../shared/models``). The detector is ``clearway.detect.load_detector``;
 otherwise a minimal private YOLOv8 TFLite decoder below stands in (to be replaced after merge).
 """
 
@@ -52,52 +52,12 @@ def _frame() -> np.ndarray:
     return cv2.resize(img, (640, 480), interpolation=cv2.INTER_AREA)
 
 
-class _YoloTFLite:
-    """Minimal private stand-in for ``clearway.detect`` (YOLOv8 int8 TFLite, letterbox 640, NMS 0.45)."""
-
-    def __init__(self, path: Path, threads: int = 1, conf: float = 0.25):
-        from ..runtime import open_session
-
-        self.session = open_session(path, threads=threads)
-        self.conf = conf
-
-    def detect(self, image: np.ndarray) -> Any:
-        import cv2
-
-        from ..types import Detections
-
-        h, w = image.shape[:2]
-        r = 640 / max(h, w)
-        nh, nw = round(h * r), round(w * r)
-        top, left = (640 - nh) // 2, (640 - nw) // 2
-        canvas = np.full((640, 640, 3), 114, np.uint8)
-        canvas[top:top + nh, left:left + nw] = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
-        x = cv2.cvtColor(canvas, cv2.COLOR_BGR2RGB)[None].astype(np.float32) / 255.0
-        out = self.session.run([x])[0][0]  # [84, 8400], boxes normalised to the 640 input
-        scores = out[4:].max(axis=0)
-        keep = scores > self.conf
-        if not keep.any():
-            return Detections.empty()
-        cx, cy, bw, bh = (out[:4, keep] * 640).astype(np.float32)
-        boxes = np.stack([(cx - bw / 2 - left) / r, (cy - bh / 2 - top) / r, (cx + bw / 2 - left) / r,
-                          (cy + bh / 2 - top) / r], axis=1)
-        cls, sc = out[4:, keep].argmax(axis=0), scores[keep]
-        xywh = [[float(b[0]), float(b[1]), float(b[2] - b[0]), float(b[3] - b[1])] for b in boxes]
-        idx = cv2.dnn.NMSBoxesBatched(xywh, sc.tolist(), cls.tolist(), self.conf, 0.45)
-        idx = np.asarray(idx, int).reshape(-1)
-        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
-        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
-        return Detections(boxes[idx], sc[idx], cls[idx])
-
-
 def _detector(threads: int) -> Any:
     path = _model("clearway-yolov8n-int8-tflite", "yolov8n_full_integer_quant.tflite")
     if path is None:
         return None
-    try:
-        from ..detect import load_detector  # type: ignore[import-not-found]
-    except ImportError:
-        return _YoloTFLite(path, threads)
+    from ..detect import load_detector
+
     return load_detector(path, threads=threads)
 
 

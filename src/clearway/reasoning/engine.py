@@ -168,7 +168,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
     for key, p in props:
         if p.action is Action.STOP and p.severity >= Severity.CRITICAL:
             fired.append(Decision(Action.STOP, p.message or say.say("path_blocked"),
-                                  (f"proposal {key}: {p.rule or p.action.value}", *p.reasons),
+                                  (f"proposal {key}: {p.message or p.action.value}", *p.reasons),
                                   Severity.CRITICAL, f"proposal:{key}"))
             break
 
@@ -218,7 +218,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
             if p.action in wanted and not (p.action is Action.STOP and p.severity >= Severity.CRITICAL):
                 key_msg = {Action.STOP: "path_blocked", Action.TURN_LEFT: "obstacle_turn_left",
                            Action.TURN_RIGHT: "obstacle_turn_right"}[p.action]
-                fired.append(Decision(p.action, say.say(key_msg), (f"proposal {key}: {p.rule or p.action.value}",
+                fired.append(Decision(p.action, say.say(key_msg), (f"proposal {key}: {p.message or p.action.value}",
                                                                     *p.reasons), sev, f"proposal:{key}"))
                 break
 
@@ -257,7 +257,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         if p.action in _SOFT:
             key_msg = {Action.CAUTION: "caution", Action.SLIGHT_LEFT: "slight_left",
                        Action.SLIGHT_RIGHT: "slight_right"}[p.action]
-            fired.append(Decision(p.action, say.say(key_msg), (f"proposal {key}: {p.rule or p.action.value}",
+            fired.append(Decision(p.action, say.say(key_msg), (f"proposal {key}: {p.message or p.action.value}",
                                                                 *p.reasons), Severity.ADVISORY, f"proposal:{key}"))
             break
 
