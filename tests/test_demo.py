@@ -82,8 +82,6 @@ def test_summarize_counts_missing_grids_as_empty():
 
 
 def test_demo_end_to_end(tmp_path):
-    for mod in ("clearway.stereo.stage", "clearway.grid.stage", "clearway.reasoning.stage", "clearway.io.outputs"):
-        pytest.importorskip(mod, reason=f"{mod} is not merged on this branch yet")
     import cv2
 
     from clearway.cli.main import cli

@@ -158,7 +158,7 @@ def test_udp_transport_on_loopback():
 
 
 def test_udp_packed_grid_decodes_on_loopback():
-    wire = pytest.importorskip("clearway.grid.wire")
+    from clearway.grid import wire
     rx = recv_socket()
     cfg = load_config(overrides={"output": {"udp": f"127.0.0.1:{rx.getsockname()[1]}"}})
     stage = build(cfg)

@@ -80,7 +80,6 @@ def test_e2e_cli_yolov8n_standin_on_shared_video(tmp_path):
 
 
 def test_e2e_real_detector_model(tmp_path):
-    pytest.importorskip("clearway.detect")
     video = shared_path(*VIDEO)
     model = shared_path("models", "yolov8n_int8.onnx")
     out_mp4, out_jsonl = tmp_path / "out.mp4", tmp_path / "out.jsonl"
