@@ -119,3 +119,20 @@ def test_disabled_grid_and_assembly():
     assert grid_stage.build(load_config(overrides={"grid": {"enabled": False}})) is None
     with Pipeline.from_config(load_config(overrides={"reasoning": {"enabled": False}})) as pipe:
         assert "grid" in [s.name for s in pipe.stages]
+
+
+def test_frame_size_change_resets_smoothing():
+    """An unrelated image of another size (a folder of photos) must not inherit the previous grid."""
+    from clearway import Detections, Frame, FrameResult
+    from clearway.config import Config
+    from clearway.grid.stage import build
+
+    stage = build(Config())
+    box = Detections([[0, 0, 64, 48]], [0.9], [0], {0: "person"})
+    for i in range(3):
+        r = FrameResult(Frame(np.zeros((48, 64, 3), np.uint8), index=i), detections=box)
+        stage(r)
+    assert r.grid.occupancy.all()
+    other = FrameResult(Frame(np.zeros((60, 80, 3), np.uint8), index=3), detections=Detections.empty())
+    stage(other)
+    assert not other.grid.occupancy.any()  # with the old buffer the majority would still say "blocked"

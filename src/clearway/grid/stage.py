@@ -5,8 +5,9 @@ Source priority (``grid.source = "auto"``): ``result.obstacle_map`` if present, 
 ``result.depth.metric_m`` (over the obstacle evidence of each cell) or, for boxes without
 a depth map, from ``detections.distance_m``. With ``grid.max_range_m`` only obstacles
 nearer than that range are marked (unknown distances are kept). A change of source kind
-resets the smoother. Fills ``grid_raw``, ``grid`` (smoothed, ``nearest_m`` where occupied)
-and ``proposals["grid_direction"]``; sub-timings ``grid.project``, ``grid.smooth``,
+or of frame size (another camera, an unrelated image in a folder) resets the smoother.
+Fills ``grid_raw``, ``grid`` (smoothed, ``nearest_m`` where occupied) and
+``proposals["grid_direction"]``; sub-timings ``grid.project``, ``grid.smooth`` and
 ``grid.direction``; ``extras["grid_source"]`` names the source used.
 """
 
@@ -40,7 +41,7 @@ class GridStage:
     def __init__(self, cfg: GridConfig | None = None):
         self.cfg = cfg or GridConfig()
         self.smoother = TemporalSmoother(self.cfg.rows, self.cfg.cols, self.cfg.smoothing_n)
-        self._source: str | None = None
+        self._source: tuple[str, tuple[int, ...]] | None = None
 
     def reset(self) -> None:
         self.smoother.reset()
@@ -104,9 +105,10 @@ class GridStage:
         source = self._pick(result)
         if source is None:
             return
-        if source != self._source:
+        key = (source, result.frame.image.shape[:2])
+        if key != self._source:  # another kind of evidence, or another camera / unrelated image
             self.smoother.reset()
-            self._source = source
+            self._source = key
         with timer(result, "grid.project"):
             raw = self.project(result, source)
         result.grid_raw = raw
