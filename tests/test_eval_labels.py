@@ -97,7 +97,9 @@ def test_middlebury_depth_matches_datasheet():
 
 
 def test_dataset_discovery_real_folders():
-    kind, coco = L.read_detection_dataset(shared_path("data", "detection", "coco128_train2017_subset"))
+    folder = shared_path("data", "detection", "coco128_train2017_subset")
+    assert L.read_detection_dataset(folder)[0] == "yolo"  # auto prefers the folder's YOLO labels (ultralytics val)
+    kind, coco = L.read_detection_dataset(folder, "coco")
     assert kind == "coco" and len(coco) == 40 and sum(len(s.names) for s in coco) == 365
     assert sum(int(s.ignore.sum()) for s in coco) == 3
     yolo = L.read_yolo_dataset(shared_path("data", "detection", "coco128_train2017_subset"))

@@ -111,11 +111,16 @@ class ScaledDepth:
 def test_eval_depth_exact_with_stand_in():
     data = shared_path("data", "depth")
     samples = [s for s in L.read_depth_dataset(data) if s.registered][:3]
-    r = runners.eval_depth(data, ScaledDepth(samples), limit=3, progress=False)
-    assert r.metrics["images"] == 3
+    r = runners.eval_depth(data, ScaledDepth(samples), limit=3, progress=False, scaling="none")
+    assert r.metrics["images"] == 3 and r.metrics["scaling"] == "none"
     assert r.metrics["abs_rel"] == pytest.approx(0.1, abs=1e-5)
     assert r.metrics["delta1"] == 1.0 and r.metrics["spearman"] == pytest.approx(1.0)
     assert r.metrics["rmse"] > 0 and "skipped unregistered depth: nyu_raw/NYU" in r.notes[0]
+    # median scaling (the default) removes the x1.1: the prediction becomes the GT itself
+    med = runners.eval_depth(data, ScaledDepth(samples), limit=3, progress=False)
+    assert med.metrics["abs_rel"] == pytest.approx(0.0, abs=1e-6) and med.metrics["rmse"] == pytest.approx(0, abs=1e-4)
+    assert all(i["scale"] == pytest.approx(1 / 1.1) for i in med.items)
+    assert [i["group"] for i in med.items] == ["outdoor"] * 3
 
 
 def gt_disparity(data, offset=0.0):
@@ -346,12 +351,3 @@ def test_eval_stereo_per_object_distance():
     assert r.metrics["object_distance_by_range"][0]["mae"] < 1e-4
     assert 1.5 < r.series["objects"][0]["gt_m"] < 3.0  # Adirondack depth range 1.57-2.92 m
     assert "Per-object distance (2 objects)" in R.section(r)
-
-
-def test_cli_eval_names_missing_concepts(tmp_path):
-    import importlib.util
-
-    if importlib.util.find_spec("clearway.stereo") is not None:
-        pytest.skip("clearway.stereo is built")
-    res = CliRunner().invoke(cli, ["eval", "stereo", str(shared_path("data", "stereo", "middlebury2003"))])
-    assert res.exit_code == 3 and "clearway.stereo is not built yet" in res.output

@@ -65,6 +65,15 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
               help="grid/navigation: video or image folder to run the pipeline on (frame index = position)")
 @click.option("--conf", type=click.FloatRange(0, 1), default=0.25, show_default=True,
               help="detection: confidence threshold for precision / recall / F1")
+@click.option("--num-disparities", "num_disparities", default=None, metavar="N|auto",
+              help="stereo: SGBM disparity range (a multiple of 16, or 'auto' = the dataset's range: Middlebury "
+                   "ndisp, else the GT maximum, rounded up to 16); default: the config's stereo.num_disparities")
+@click.option("--format", "fmt", type=click.Choice(["auto", "yolo", "coco", "kitti"]), default="auto",
+              show_default=True, help="detection: label format (auto prefers a folder's YOLO labels over COCO JSON)")
+@click.option("--scaling", type=click.Choice(["median", "none"]), default="median", show_default=True,
+              help="depth: median scaling per image (scale-ambiguous models) or score metric output as is")
+@click.option("--include-unregistered", is_flag=True,
+              help="depth: also score depth that is not registered to the image (the raw NYU frame)")
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="evaluate at most this many images/pairs")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
               help="write a Markdown report with plots into this folder")
@@ -72,7 +81,8 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
-def command(kind, data, model, predictions, source, conf, limit, report_dir, json_out, progress,
+def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered, limit,
+            report_dir, json_out, progress,
             config_path, preset, overrides) -> None:
     """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
     from ..eval import labels as L
@@ -89,12 +99,19 @@ def command(kind, data, model, predictions, source, conf, limit, report_dir, jso
         fn = runners.eval_grid if kind == "grid" else runners.eval_navigation
         evals = [fn(labels, results, str(data))]
     elif kind == "depth":
-        evals = [runners.eval_depth(data, model or (config.depth.model if config.depth.model else None),
-                                    limit, progress)]
+        evals = [runners.eval_depth(data, model or config.depth.model or None, limit, progress,
+                                    include_unregistered=include_unregistered, scaling=scaling)]
     elif kind == "detection":
-        evals = [runners.eval_detection(data, model or config.detector.model, conf, limit=limit, progress=progress)]
+        evals = [runners.eval_detection(data, model or config.detector.model, conf, limit=limit, progress=progress,
+                                        fmt=fmt)]
     elif kind == "stereo":
-        evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model)]
+        nd = num_disparities
+        if nd is not None and nd != "auto":
+            if not nd.isdigit() or int(nd) % 16 or int(nd) < 16:
+                raise InputError(f"--num-disparities must be 'auto' or a multiple of 16, got {nd!r}")
+            nd = int(nd)
+        evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
+                                     num_disparities=nd)]
     else:
         evals = runners.eval_scene(data, config, progress)
     for r in evals:

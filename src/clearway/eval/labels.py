@@ -508,21 +508,31 @@ def read_kitti_dataset(root: str | Path) -> list[DetectionSample]:
     return out
 
 
-def read_detection_dataset(path: str | Path) -> tuple[str, list[DetectionSample]]:
-    """Recognise and read a detection dataset: COCO JSON file/folder, YOLO folder or KITTI folder."""
+def read_detection_dataset(path: str | Path, fmt: str = "auto") -> tuple[str, list[DetectionSample]]:
+    """Recognise and read a detection dataset: YOLO folder, COCO JSON file/folder or KITTI folder.
+
+    ``fmt="auto"`` prefers a folder's YOLO labels (``labels/`` + ``classes.txt``, what ``ultralytics val``
+    scores) over an ``instances*.json`` beside them; ``"coco"``, ``"yolo"`` or ``"kitti"`` force one.
+    """
     path = Path(path)
-    if path.is_file() and path.suffix == ".json":
+    if fmt not in ("auto", "coco", "yolo", "kitti"):
+        raise InputError(f"detection format must be auto, coco, yolo or kitti, got {fmt!r}")
+    if path.is_file() and path.suffix == ".json" and fmt in ("auto", "coco"):
         return "coco", read_coco_dataset(path)
     if not path.is_dir():
         raise InputError(f"detection dataset not found: {path}")
     jsons = sorted(path.glob("instances*.json"))
-    if jsons:
-        return "coco", read_coco_dataset(jsons[0])
-    if (path / "labels").is_dir():
+    yolo = (path / "labels").is_dir() and (path / "classes.txt").is_file()
+    if fmt == "yolo" or (fmt == "auto" and yolo):
         return "yolo", read_yolo_dataset(path)
-    if (path / "label_2").is_dir():
+    if jsons and fmt in ("auto", "coco"):
+        return "coco", read_coco_dataset(jsons[0])
+    if (path / "label_2").is_dir() and fmt in ("auto", "kitti"):
         return "kitti", read_kitti_dataset(path)
-    raise InputError(f"{path}: not a COCO (instances*.json), YOLO (labels/) or KITTI (label_2/) dataset")
+    if fmt == "auto" and (path / "labels").is_dir():
+        return "yolo", read_yolo_dataset(path)
+    what = "COCO (instances*.json), YOLO (labels/) or KITTI (label_2/)" if fmt == "auto" else fmt
+    raise InputError(f"{path}: not a {what} dataset")
 
 
 # --------------------------------------------------------------------------- depth and stereo samples
@@ -530,13 +540,16 @@ def read_detection_dataset(path: str | Path) -> tuple[str, list[DetectionSample]
 
 @dataclass
 class DepthSample:
-    """An image with metric depth GT (``gt()`` loads ``H x W`` metres, ``NaN`` = none)."""
+    """An image with metric depth GT (``gt()`` loads ``H x W`` metres, ``NaN`` = none).
+
+    ``group``: ``outdoor`` (KITTI), ``indoor`` (TUM, NYU) or ``indoor-stereo`` (Middlebury 2014)."""
 
     name: str
     image: Path
     loader: Any
     registered: bool = True
     note: str = ""
+    group: str = "other"
 
     def gt(self) -> np.ndarray:
         return self.loader()
@@ -562,9 +575,13 @@ class StereoSample:
         return None if self.mask_loader is None else self.mask_loader()
 
 
-def _mb_depth(disp_path: Path, geo: StereoGeometry) -> np.ndarray:
+def _mb_depth(disp_path: Path, geo: StereoGeometry, mask_path: Path | None = None) -> np.ndarray:
+    """Middlebury GT disparity -> metres ``f*B/(d + doffs)``, NaN outside the non-occluded mask (if given)."""
     d = read_pfm(disp_path)
-    return geo.focal_px * geo.baseline_m / (d + geo.doffs)
+    z = geo.focal_px * geo.baseline_m / (d + geo.doffs)
+    if mask_path is not None and mask_path.is_file():
+        z[_read_unchanged(mask_path, "mask") != 255] = np.nan
+    return z
 
 
 def _kitti_lidar_variant(folder: Path, stem: str, variant: str) -> Path:
@@ -596,17 +613,21 @@ def read_depth_dataset(path: str | Path, lidar: str = "filtered") -> list[DepthS
                 img = d / "image_2" / f"{stem}.png"
                 if not img.is_file():
                     raise InputError(f"{gt}: depth GT references missing image {img}")
-                out.append(DepthSample(f"{d.name}/{stem}", img, lambda g=gt: read_depth_png(g, 256.0)))
+                out.append(DepthSample(f"{d.name}/{stem}", img, lambda g=gt: read_depth_png(g, 256.0),
+                                       group="outdoor"))
         elif (d / "TUM_depth.png").is_file():
             out.append(DepthSample(f"{d.name}/TUM", d / "TUM_color.png",
-                                   lambda g=d / "TUM_depth.png": read_depth_png(g, 5000.0)))
+                                   lambda g=d / "TUM_depth.png": read_depth_png(g, 5000.0), group="indoor"))
         elif (d / "NYU_depth.pgm").is_file():
             out.append(DepthSample(f"{d.name}/NYU", d / "NYU_color.ppm",
                                    lambda g=d / "NYU_depth.pgm": read_nyu_depth(g),
-                                   registered=False, note="raw Kinect depth is not registered to the RGB image"))
+                                   registered=False, note="raw Kinect depth is not registered to the RGB image",
+                                   group="indoor"))
         elif (d / "disp0GT.pfm").is_file() and (d / "calib.txt").is_file():
             geo = read_middlebury_calib(d / "calib.txt")
-            out.append(DepthSample(f"{d.name}", d / "im0.png", lambda g=d / "disp0GT.pfm", c=geo: _mb_depth(g, c)))
+            out.append(DepthSample(f"{d.name}", d / "im0.png",
+                                   lambda g=d / "disp0GT.pfm", c=geo, m=d / "mask0nocc.png": _mb_depth(g, c, m),
+                                   note="non-occluded GT pixels", group="indoor-stereo"))
     for s in out:
         if not s.image.is_file():
             raise InputError(f"{s.name}: depth GT references missing image {s.image}")

@@ -177,11 +177,14 @@ def section(result: EvalResult) -> str:
         lines.append(_md(["scenario", "frames", "accuracy", "FSR", "FUR", "direction acc."], rows))
         lines.append("\nPositive class = safe. FSR = FP/(FP+TN), FUR = FN/(FN+TP) (seed 003 eq. 4.1-4.3).")
     elif result.kind == "depth":
-        lines.append(_md(["image", "GT pixels", "AbsRel", "RMSE (m)", "delta1", "Spearman"],
-                         [[i["name"], i["gt_pixels"], _fmt(i.get("abs_rel")), _fmt(i.get("rmse")),
-                           _fmt(i.get("delta1")), _fmt(i.get("spearman"))] for i in result.items]
-                         + [["**mean**", "", _fmt(m["abs_rel"]), _fmt(m["rmse"]), _fmt(m["delta1"]),
-                             _fmt(m["spearman"])]]))
+        rows = [[i["name"], i.get("group", ""), i["gt_pixels"], _fmt(i.get("abs_rel")), _fmt(i.get("rmse")),
+                 _fmt(i.get("delta1")), _fmt(i.get("spearman")), _fmt(i.get("scale"))] for i in result.items]
+        for g, gm in m.get("groups", {}).items():
+            rows.append([f"**{g} (mean of {gm['images']})**", g, gm["gt_pixels"], _fmt(gm["abs_rel"]),
+                         _fmt(gm["rmse"]), _fmt(gm["delta1"]), _fmt(gm["spearman"]), ""])
+        rows.append(["**mean**", "", m.get("gt_pixels", ""), _fmt(m["abs_rel"]), _fmt(m["rmse"]), _fmt(m["delta1"]),
+                     _fmt(m["spearman"]), ""])
+        lines.append(_md(["image", "group", "GT pixels", "AbsRel", "RMSE (m)", "delta1", "Spearman", "scale"], rows))
     elif result.kind == "detection":
         lines.append(_md(["images", "GT boxes", "mAP@0.5", "mAP@0.5:0.95", f"P@{m['conf']}", f"R@{m['conf']}",
                           f"F1@{m['conf']}"],
@@ -193,10 +196,11 @@ def section(result: EvalResult) -> str:
                              [[k, _fmt(v["ap50"]), _fmt(v["ap50_95"])] for k, v in m["per_class"].items()]))
     elif result.kind == "stereo":
         bads = [k for k in m if k.startswith("bad")]
-        lines.append(_md(["pair", "EPE (px)", *bads, "coverage", "dist. MAE (m)", "dist. RMSE (m)"],
-                         [[i["name"], _fmt(i.get("epe")), *[_fmt(i.get(b), True) for b in bads],
-                           _fmt(i.get("coverage"), True), _fmt(i.get("distance_mae_m")),
-                           _fmt(i.get("distance_rmse_m"))] for i in result.items]))
+        nd = ["ndisp"] if any("num_disparities" in i for i in result.items) else []
+        lines.append(_md(["pair", *nd, "EPE (px)", *bads, "coverage", "dist. MAE (m)", "dist. RMSE (m)"],
+                         [[i["name"], *[i.get("num_disparities", "-") for _ in nd], _fmt(i.get("epe")),
+                           *[_fmt(i.get(b), True) for b in bads], _fmt(i.get("coverage"), True),
+                           _fmt(i.get("distance_mae_m")), _fmt(i.get("distance_rmse_m"))] for i in result.items]))
         if m.get("distance_by_range"):
             lines.append("")
             lines.append(_md(["range (m)", "pixels", "MAE (m)", "RMSE (m)", "median abs. error (m)"],
@@ -204,9 +208,12 @@ def section(result: EvalResult) -> str:
                                _fmt(r.get("median_ae"))] for r in m["distance_by_range"]]))
         if m.get("object_distance_by_range"):
             lines += ["", f"Per-object distance ({m['objects']} objects):", ""]
-            lines.append(_md(["range (m)", "objects", "MAE (m)", "RMSE (m)"],
-                             [[f"{r['range_m'][0]:g}-{r['range_m'][1]:g}", r["n"], _fmt(r["mae"]), _fmt(r["rmse"])]
-                              for r in m["object_distance_by_range"]]))
+            lines.append(_md(["range (m)", "objects", "unknown", "MAE (m)", "RMSE (m)"],
+                             [[f"{r['range_m'][0]:g}-{r['range_m'][1]:g}", r["n"], r.get("unknown", 0),
+                               _fmt(r["mae"]), _fmt(r["rmse"])] for r in m["object_distance_by_range"]]))
+            lines += ["", _md(["pair", "class", "box (px)", "GT (m)", "stereo (m)", "error (m)"],
+                              [[o["pair"], o["class"], o["xyxy"], _fmt(o["gt_m"]), _fmt(o["pred_m"]),
+                                _fmt(o["error_m"])] for o in result.series.get("objects", [])])]
     else:
         lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
     if result.notes:

@@ -2,14 +2,11 @@
 and the synthetic scene folder.
 
 Each runner returns an :class:`EvalResult`: JSON-ready ``metrics``, per-item rows, the series
-the report plots, and notes. Models and other concepts are reached through their public APIs,
-imported lazily (``clearway.detect.load_detector``, ``clearway.depth.load_depth_estimator``,
-``clearway.stereo.compute_disparity``, ``clearway.synthetic.read_scene``); a runner also accepts
-a ready object (detector, estimator, disparity function) so it can be driven directly.
-
-Metric functions come from ``clearway.metrics.depth`` / ``clearway.metrics.stereo`` when those
-modules define them; until then the clearly-marked private fallbacks below are used (to be
-dropped once the depth and stereo helpers' modules are merged).
+the report plots, and notes. Models and metrics are reached through the concepts' public APIs,
+imported lazily: ``clearway.detect.load_detector``, ``clearway.depth.load_depth_estimator``,
+``clearway.stereo.StereoMatcher`` / ``object_distances``, ``clearway.synthetic.read_scene`` and
+``clearway.metrics.{grid,navigation,depth,stereo,detection}``. A runner also accepts a ready
+object (detector, estimator, disparity function) so it can be driven directly.
 """
 
 from __future__ import annotations
@@ -24,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, NotBuiltError, require
+from ..errors import InputError
 from ..metrics import grid as grid_metrics
 from ..metrics import navigation as nav_metrics
 from ..types import FrameResult
@@ -68,22 +65,6 @@ def _progress(it: Iterable[Any], desc: str, total: int | None = None, enabled: b
     from tqdm import tqdm
 
     return tqdm(it, desc=desc, total=total, unit="item", leave=False)
-
-
-def _concept(module: str, attr: str) -> Any:
-    """``module.attr`` of another concept, or :class:`NotBuiltError` naming it when it is absent."""
-    import importlib
-
-    try:
-        mod = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name and module.startswith(exc.name):
-            raise NotBuiltError(f"{module} is not built yet (needed for {attr})") from None
-        raise
-    fn = getattr(mod, attr, None)
-    if fn is None:
-        raise NotBuiltError(f"{module}.{attr} is not built yet")
-    return fn
 
 
 # --------------------------------------------------------------------------- predictions
@@ -204,48 +185,6 @@ def eval_navigation(labels: Sequence[L.NavLabel], results: Mapping[int, FrameRes
 # --------------------------------------------------------------------------- depth
 
 
-def _metric(module: str, name: str, fallback: Callable[..., float]) -> Callable[..., float]:
-    """``module.name`` if that helper module defines it, else our private fallback."""
-    try:
-        import importlib
-
-        fn = getattr(importlib.import_module(module), name, None)
-    except ImportError:
-        fn = None
-    return fn if callable(fn) else fallback
-
-
-# -- private fallbacks (minimal; replace by clearway.metrics.depth / .stereo after merge) --------
-
-
-def _abs_rel(pred: np.ndarray, gt: np.ndarray) -> float:
-    return float(np.mean(np.abs(pred - gt) / gt))
-
-
-def _rmse(pred: np.ndarray, gt: np.ndarray) -> float:
-    return float(np.sqrt(np.mean((pred - gt) ** 2)))
-
-
-def _delta1(pred: np.ndarray, gt: np.ndarray) -> float:
-    return float(np.mean(np.maximum(pred / gt, gt / pred) < 1.25))
-
-
-def _spearman(a: np.ndarray, b: np.ndarray) -> float:
-    stats = require("scipy.stats", "eval", "Spearman correlation")
-    return float(stats.spearmanr(a, b).statistic)
-
-
-def _epe(pred: np.ndarray, gt: np.ndarray) -> float:
-    return float(np.mean(np.abs(pred - gt)))
-
-
-def _bad_n(pred: np.ndarray, gt: np.ndarray, n: float) -> float:
-    return float(np.mean(np.abs(pred - gt) > n))
-
-
-# ---------------------------------------------------------------------------------------------
-
-
 def _subsample(a: np.ndarray, b: np.ndarray, k: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     if a.size <= k:
         return a, b
@@ -258,16 +197,39 @@ def _depth_estimator(model: Any, options: Mapping[str, Any]) -> Any:
         raise InputError("depth evaluation needs --model (a depth model name or path)")
     if hasattr(model, "estimate"):
         return model
-    return _concept("clearway.depth", "load_depth_estimator")(model, **options)
+    from ..depth import load_depth_estimator
+
+    return load_depth_estimator(model, **options)
+
+
+def score_depth(depth: Any, gt_m: np.ndarray, scaling: str = "median") -> tuple[Any, np.ndarray]:
+    """Score one :class:`~clearway.types.DepthMap` against metric GT with ``clearway.metrics.depth``.
+
+    ``DepthMap.metric_m`` is scored when the model gives it, else ``nearness`` as inverse depth.
+    Returns the :class:`~clearway.metrics.depth.DepthMetrics` and the (scaled) prediction in metres.
+    """
+    from ..metrics.depth import depth_metrics
+
+    if depth.nearness.shape != gt_m.shape:
+        raise InputError(f"depth map {depth.nearness.shape} differs from GT {gt_m.shape}")
+    if depth.metric_m is not None:
+        m = depth_metrics(depth.metric_m, gt_m, scaling=scaling)
+        pred = depth.metric_m * m.scale
+    else:
+        m = depth_metrics(np.maximum(depth.nearness, 1e-3), gt_m, pred_kind="inverse", scaling=scaling)
+        pred = m.scale / np.maximum(depth.nearness, 1e-3)
+    return m, pred
 
 
 def eval_depth(data: str | Path, model: Any = None, limit: int | None = None, progress: bool = True,
-               include_unregistered: bool = False, options: Mapping[str, Any] | None = None) -> EvalResult:
-    """AbsRel, RMSE (m), delta1 and Spearman of a depth model against metric depth GT.
+               include_unregistered: bool = False, options: Mapping[str, Any] | None = None,
+               scaling: str = "median") -> EvalResult:
+    """AbsRel, RMSE (m), delta1 and Spearman of a depth model against metric depth GT, per image and
+    per group (outdoor / indoor / indoor-stereo), with ``clearway.metrics.depth.depth_metrics``.
 
-    AbsRel/RMSE/delta1 need metric output (``DepthMap.metric_m``); Spearman is computed between
-    predicted nearness and GT inverse depth (1 = perfect depth ordering, seed 002). Pixels without
-    GT are ignored; NYU raw (unregistered depth) is skipped unless ``include_unregistered``.
+    ``scaling="median"`` (default, the protocol for scale-ambiguous monocular depth) multiplies the
+    prediction by ``median(gt) / median(pred)`` per image; ``"none"`` scores metric output as is.
+    Pixels without GT are ignored; NYU raw (unregistered depth) is skipped unless ``include_unregistered``.
     """
     est = _depth_estimator(model, options or {})
     samples = L.read_depth_dataset(data)
@@ -281,38 +243,32 @@ def eval_depth(data: str | Path, model: Any = None, limit: int | None = None, pr
         samples = samples[:limit]
     if not samples:
         raise InputError(f"{data}: no usable depth samples")
-    f_abs = _metric("clearway.metrics.depth", "abs_rel", _abs_rel)
-    f_rmse = _metric("clearway.metrics.depth", "rmse", _rmse)
-    f_d1 = _metric("clearway.metrics.depth", "delta1", _delta1)
-    f_sp = _metric("clearway.metrics.depth", "spearman", _spearman)
     items, scatter_gt, scatter_pred = [], [], []
     for s in _progress(samples, "depth", len(samples), progress):
-        img = L.read_image(s.image)
-        dm = est.estimate(img)
         gt = s.gt()
-        if dm.nearness.shape != gt.shape:
-            raise InputError(f"{s.name}: depth map {dm.nearness.shape} differs from GT {gt.shape}")
-        valid = np.isfinite(gt) & (gt > 0)
-        row: dict[str, Any] = {"name": s.name, "gt_pixels": int(valid.sum()),
-                               "spearman": f_sp(dm.nearness[valid], 1.0 / gt[valid])}
-        if dm.metric_m is not None:
-            mv = valid & np.isfinite(dm.metric_m) & (dm.metric_m > 0)
-            p, g = dm.metric_m[mv], gt[mv]
-            row.update(abs_rel=f_abs(p, g), rmse=f_rmse(p, g), delta1=f_d1(p, g))
-            sg, sp = _subsample(g, p, 2000)
-            scatter_gt.append(sg)
-            scatter_pred.append(sp)
-        items.append(row)
+        m, pred = score_depth(est.estimate(L.read_image(s.image)), gt, scaling)
+        items.append({"name": s.name, "group": s.group, "gt_pixels": m.n, "abs_rel": m.abs_rel, "rmse": m.rmse,
+                      "delta1": m.delta1, "spearman": m.spearman, "scale": m.scale})
+        ok = np.isfinite(gt) & (gt > 0) & np.isfinite(pred)
+        sg, sp = _subsample(gt[ok], pred[ok], 2000)
+        scatter_gt.append(sg)
+        scatter_pred.append(sp)
     keys = ("abs_rel", "rmse", "delta1", "spearman")
-    metrics = {"images": len(items), "model": str(getattr(est, "name", model))}
-    for k in keys:
-        vals = [r[k] for r in items if r.get(k) is not None and not math.isnan(r[k])]
-        metrics[k] = float(np.mean(vals)) if vals else None
-    if metrics["abs_rel"] is None:
-        notes.append("the model gives relative depth only: AbsRel/RMSE/delta1 need metric_m")
-    notes.append("metrics are means over images; Spearman between nearness and GT inverse depth")
-    series = {"gt": np.concatenate(scatter_gt) if scatter_gt else np.zeros(0),
-              "pred": np.concatenate(scatter_pred) if scatter_pred else np.zeros(0)}
+
+    def means(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {"images": len(rows), "gt_pixels": sum(r["gt_pixels"] for r in rows)}
+        for k in keys:
+            vals = [r[k] for r in rows if not math.isnan(r[k])]
+            out[k] = float(np.mean(vals)) if vals else None
+        return out
+
+    metrics: dict[str, Any] = {**means(items), "model": str(getattr(est, "name", model)), "scaling": scaling}
+    groups = sorted({r["group"] for r in items})
+    if len(groups) > 1:
+        metrics["groups"] = {g: means([r for r in items if r["group"] == g]) for g in groups}
+    notes.append(f"clearway.metrics.depth.depth_metrics, scaling={scaling!r}; means over images; "
+                 "Spearman = rank correlation of predicted vs GT depth")
+    series = {"gt": np.concatenate(scatter_gt), "pred": np.concatenate(scatter_pred)}
     return EvalResult("depth", str(data), metrics, items, series, notes)
 
 
@@ -321,6 +277,9 @@ def eval_depth(data: str | Path, model: Any = None, limit: int | None = None, pr
 KITTI_TO_COCO = {"Car": "car", "Van": "car", "Truck": "truck", "Pedestrian": "person",
                  "Person_sitting": "person", "Cyclist": "person"}
 """KITTI label_2 types scored as COCO classes (``Misc``/``Tram`` are ignored; ``DontCare`` = ignore region)."""
+
+VAL_OPTIONS = {"conf": 0.001, "iou": 0.7, "max_det": 300, "multi_label": True}
+"""Detector options for mAP (the ``ultralytics val`` settings of the parity check in docs/detection.md)."""
 
 
 @dataclass
@@ -332,83 +291,58 @@ class Prediction:
     names: list[str]
 
 
+def _outside_ignore(xyxy: np.ndarray, ignore_xyxy: np.ndarray, min_ioa: float = 0.5) -> np.ndarray:
+    """True for boxes that lie less than ``min_ioa`` of their area inside every ignore region."""
+    if not len(xyxy) or not len(ignore_xyxy):
+        return np.ones(len(xyxy), bool)
+    tl = np.maximum(xyxy[:, None, :2], ignore_xyxy[None, :, :2])
+    br = np.minimum(xyxy[:, None, 2:], ignore_xyxy[None, :, 2:])
+    inter = np.prod(np.clip(br - tl, 0, None), axis=2)
+    area = np.maximum(np.prod(xyxy[:, 2:] - xyxy[:, :2], axis=1), 1e-9)
+    return (inter / area[:, None]).max(axis=1) < min_ioa
+
+
 def coco_detection_metrics(samples: Sequence[L.DetectionSample], predictions: Sequence[Prediction],
                            conf: float = 0.25, classes: Sequence[str] | None = None) -> dict[str, Any]:
-    """mAP@0.5 and mAP@0.5:0.95 (COCO protocol, faster-coco-eval) over all predictions, and
-    micro-averaged precision, recall and F1 at IoU 0.5 for predictions with score >= ``conf``.
+    """mAP@0.5 and mAP@0.5:0.95 (``clearway.metrics.detection.coco_map``, faster-coco-eval) and precision,
+    recall, F1 at ``conf`` and IoU 0.5 (``clearway.metrics.detection.prf_at``).
 
-    Only classes present in the GT are scored (``classes`` restricts further); ``ignore`` GT boxes
-    (iscrowd, DontCare) are crowd regions: detections on them are neither TP nor FP.
+    Classes are matched by name; only GT classes are scored (``classes`` restricts further). ``ignore``
+    GT boxes (iscrowd, DontCare) are crowd regions for every scored class: COCOeval ignores detections
+    on them, and for P/R/F1 detections lying at least half inside one are dropped.
     """
-    fce = require("faster_coco_eval", "eval", "detection mAP")
+    from ..metrics.detection import GroundTruth, coco_map, prf_at
+    from ..types import Detections
+
     if len(samples) != len(predictions):
         raise InputError(f"{len(predictions)} predictions for {len(samples)} images")
     gt_names = sorted({n for s in samples for n, ig in zip(s.names, s.ignore) if not ig})
     names = [n for n in gt_names if classes is None or n in classes]
     if not names:
         raise InputError("no ground-truth boxes of the evaluated classes")
-    cat = {n: i + 1 for i, n in enumerate(names)}
-
-    def build(min_score: float) -> tuple[Any, Any, int]:
-        images, anns, dets = [], [], []
-        for i, (s, p) in enumerate(zip(samples, predictions)):
-            images.append({"id": i + 1, "width": s.width, "height": s.height, "file_name": s.image.name})
-            for box, n, ig in zip(s.xyxy, s.names, s.ignore):
-                if n not in cat and not ig:
-                    continue
-                x1, y1, x2, y2 = (float(v) for v in box)
-                cats = [cat[n]] if n in cat else list(cat.values())  # DontCare ignores every class
-                for c in cats:
-                    anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": c, "iscrowd": int(bool(ig)),
-                                 "bbox": [x1, y1, x2 - x1, y2 - y1], "area": (x2 - x1) * (y2 - y1)})
-            for box, sc, n in zip(p.xyxy, p.scores, p.names):
-                if n in cat and sc >= min_score:
-                    x1, y1, x2, y2 = (float(v) for v in box)
-                    dets.append({"id": len(dets) + 1, "image_id": i + 1, "category_id": cat[n], "score": float(sc),
-                                 "bbox": [x1, y1, x2 - x1, y2 - y1], "area": (x2 - x1) * (y2 - y1)})
-        gt = fce.COCO()
-        gt.dataset = {"images": images, "annotations": anns, "categories": [{"id": v, "name": k} for k, v in
-                                                                             cat.items()]}
-        gt.createIndex()
-        dt = gt.loadRes(dets) if dets else None
-        return gt, dt, len(dets)
-
-    gt, dt, _ = build(0.0)
-    n_gt = sum(1 for s in samples for n, ig in zip(s.names, s.ignore) if n in cat and not ig)
+    # predicted classes absent from the GT are false positives (COCOeval gives them no AP)
+    extra = [] if classes is not None else sorted({n for p in predictions for n in p.names} - set(names))
+    cat = {n: i + 1 for i, n in enumerate([*names, *extra])}
+    gts, preds, kept = {}, {}, {}
+    for i, (s, p) in enumerate(zip(samples, predictions)):
+        key = f"{i:06d}"
+        keep = np.array([n in names for n in s.names], bool) & ~s.ignore
+        ign = s.xyxy[s.ignore]
+        ids = [cat[n] for n in names]
+        xyxy = np.concatenate([s.xyxy[keep], np.repeat(ign, len(ids), axis=0)])
+        cls = np.concatenate([[cat[n] for n, k in zip(s.names, keep) if k], np.tile(ids, len(ign))])
+        crowd = np.concatenate([np.zeros(int(keep.sum()), int), np.ones(len(ign) * len(ids), int)])
+        gts[key] = GroundTruth(xyxy.reshape(-1, 4).astype(np.float32), cls.astype(np.int64), s.width, s.height, crowd)
+        sel = np.array([n in cat for n in p.names], bool)
+        det = Detections(np.asarray(p.xyxy, np.float32).reshape(-1, 4)[sel], np.asarray(p.scores)[sel],
+                         [cat[n] for n, k in zip(p.names, sel) if k])
+        preds[key] = det
+        kept[key] = det[_outside_ignore(det.xyxy, ign)]
+    n_gt = sum(int((g.iscrowd == 0).sum()) for g in gts.values())
     out: dict[str, Any] = {"images": len(samples), "gt_boxes": n_gt, "classes": names, "conf": conf}
-    if dt is None:
-        out.update(map50=0.0, map50_95=0.0, precision=0.0, recall=0.0, f1=0.0, tp=0, fp=0, fn=n_gt, per_class={})
-        return out
-    ev = fce.COCOeval_faster(gt, dt, "bbox", print_function=lambda *a, **k: None)
-    ev.run()
-    stats = ev.stats_as_dict
-    prec = ev.eval["precision"]  # [T, R, K, A, M]
-    per_class = {}
-    for k, n in enumerate(names):
-        p = prec[:, :, k, 0, -1]
-        p50 = p[0][p[0] > -1]
-        per_class[n] = {"ap50": float(p50.mean()) if p50.size else None,
-                        "ap50_95": float(p[p > -1].mean()) if (p > -1).any() else None}
-    out.update(map50=float(stats["AP_50"]), map50_95=float(stats["AP_all"]), per_class=per_class)
-    # P / R / F1 at the confidence threshold: COCO matching at IoU 0.5 of the kept detections
-    gt2, dt2, n_kept = build(conf)
-    tp = 0
-    if dt2 is not None:
-        ev2 = fce.COCOeval_faster(gt2, dt2, "bbox", extra_calc=True, print_function=lambda *a, **k: None)
-        ev2.params.iouThrs = np.array([0.5])
-        ev2.params.areaRng, ev2.params.areaRngLbl = [[0.0, 1e10]], ["all"]
-        ev2.params.maxDets = [max(100, n_kept)]
-        ev2.evaluate()
-        ev2.accumulate()
-        crowd = {a["id"] for a in gt2.anns.values() if a.get("iscrowd")}
-        pairs = [tuple(int(v) for v in key.split("_", 1)) for key in ev2.eval.get("matched", {})]
-        tp = len({d for d, g in pairs if g not in crowd})
-        n_kept -= len({d for d, g in pairs if g in crowd} - {d for d, g in pairs if g not in crowd})
-    fp, fn = n_kept - tp, n_gt - tp
-    precision = tp / (tp + fp) if tp + fp else 0.0
-    recall = tp / n_gt if n_gt else 0.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    out.update(precision=precision, recall=recall, f1=f1, tp=tp, fp=fp, fn=fn)
+    out.update(coco_map(gts, preds))
+    prf = prf_at(gts, kept, conf=conf)
+    out.update({k: prf[k] for k in ("precision", "recall", "f1", "tp", "fp", "fn")})
     return out
 
 
@@ -417,23 +351,30 @@ def _detector(model: Any, options: Mapping[str, Any]) -> Any:
         raise InputError("detection evaluation needs --model (a detector name or path)")
     if hasattr(model, "detect"):
         return model
-    return _concept("clearway.detect", "load_detector")(model, **options)
+    from ..detect import load_detector
+
+    return load_detector(model, **options)
 
 
-def eval_detection(data: str | Path, model: Any = None, conf: float = 0.25, min_conf: float = 0.001,
-                   limit: int | None = None, progress: bool = True, name_map: Mapping[str, str] | None = None,
-                   options: Mapping[str, Any] | None = None) -> EvalResult:
+def eval_detection(data: str | Path, model: Any = None, conf: float = 0.25, limit: int | None = None,
+                   progress: bool = True, name_map: Mapping[str, str] | None = None,
+                   options: Mapping[str, Any] | None = None, fmt: str = "auto") -> EvalResult:
     """Run a detector over a COCO / YOLO / KITTI dataset and score it (:func:`coco_detection_metrics`).
 
-    The detector runs at ``min_conf`` (for the mAP curve); P/R/F1 use ``conf``. Detector class
-    names are matched to GT names; KITTI types are mapped with :data:`KITTI_TO_COCO`.
+    A model name/path is loaded with ``clearway.detect.load_detector(model, **VAL_OPTIONS, **options)``
+    (conf 0.001, NMS IoU 0.7, 300 detections, multi-label: the ``ultralytics val`` settings, so the
+    mAP matches docs/detection.md); P/R/F1 count the detections with score >= ``conf``.
+    KITTI types are mapped with :data:`KITTI_TO_COCO`.
     """
-    det = _detector(model, {"conf": min_conf, **(options or {})})
-    fmt, samples = L.read_detection_dataset(data)
+    det = _detector(model, {**VAL_OPTIONS, **(options or {})})
+    fmt, samples = L.read_detection_dataset(data, fmt)
     if limit:
         samples = samples[:limit]
-    notes = ["mAP via faster-coco-eval (COCO protocol, 101-point interpolated AP)",
-             f"P/R/F1 micro-averaged at IoU 0.5 for scores >= {conf}"]
+    notes = ["mAP: clearway.metrics.detection.coco_map (faster-coco-eval, COCO 101-point AP, maxDets 100)",
+             f"P/R/F1: clearway.metrics.detection.prf_at at IoU 0.5 for scores >= {conf}"]
+    if not hasattr(model, "detect"):
+        notes.append("detector options: " + ", ".join(f"{k}={v}" for k, v in {**VAL_OPTIONS,
+                                                                                 **(options or {})}.items()))
     if fmt == "kitti":
         name_map = {**KITTI_TO_COCO, **(name_map or {})}
         notes.append("KITTI types mapped: " + ", ".join(f"{k}->{v}" for k, v in KITTI_TO_COCO.items()))
@@ -445,9 +386,7 @@ def eval_detection(data: str | Path, model: Any = None, conf: float = 0.25, min_
     for s in _progress(samples, "detect", len(samples), progress):
         d = det.detect(L.read_image(s.image))
         preds.append(Prediction(d.xyxy, d.confidence, [str(n) for n in d.class_name]))
-    classes = None
-    if fmt == "kitti":
-        classes = sorted(set(KITTI_TO_COCO.values()))
+    classes = sorted(set(KITTI_TO_COCO.values())) if fmt == "kitti" else None
     metrics = coco_detection_metrics(samples, preds, conf, classes)
     metrics["format"] = fmt
     metrics["model"] = str(getattr(det, "name", model))
@@ -459,71 +398,74 @@ def eval_detection(data: str | Path, model: Any = None, conf: float = 0.25, min_
 # --------------------------------------------------------------------------- stereo
 
 RANGE_EDGES_M = (0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 100.0)
+OBJECT_EDGES_M = (0.0, 10.0, 20.0, 30.0, 60.0, 100.0)
 
 
 def range_errors(pred_m: np.ndarray, gt_m: np.ndarray, edges: Sequence[float] = RANGE_EDGES_M
                  ) -> list[dict[str, Any]]:
-    """Distance MAE / RMSE / median absolute error (m) per GT range bin ``[edges[i], edges[i+1])``.
+    """Rows of ``clearway.metrics.stereo.distance_metrics`` per GT range bin ``[edges[i], edges[i+1])``
+    (``n``, ``unknown`` = NaN predictions, ``mae``, ``rmse`` in m) plus the median absolute error;
+    empty bins are left out. Seed 004 Table 4's bins 0-30 / 30-60 m are a coarser ``edges``."""
+    from ..metrics.stereo import distance_metrics
 
-    Seed 004 Table 4's bins 0-30 / 30-60 m are a coarser choice of ``edges``; empty bins are left out."""
+    pred_m, gt_m = np.asarray(pred_m, np.float64), np.asarray(gt_m, np.float64)
+    bins = list(itertools.pairwise(edges))
+    dm = distance_metrics(pred_m, gt_m, bins)
     out = []
-    err = pred_m - gt_m
-    for lo, hi in itertools.pairwise(edges):
-        m = (gt_m >= lo) & (gt_m < hi)
-        if m.any():
-            e = err[m]
-            out.append({"range_m": [lo, hi], "n": int(m.sum()), "mae": float(np.mean(np.abs(e))),
-                        "rmse": float(np.sqrt(np.mean(e**2))), "median_ae": float(np.median(np.abs(e)))})
+    for lo, hi in bins:
+        row = dm[f"{lo:g}-{hi:g}"]
+        if row["n"]:
+            sel = (gt_m >= lo) & (gt_m < hi) & np.isfinite(pred_m)
+            out.append({"range_m": [lo, hi], "n": int(row["n"]), "unknown": int(row["unknown"]), "mae": row["mae"],
+                        "rmse": row["rmse"],
+                        "median_ae": float(np.median(np.abs(pred_m[sel] - gt_m[sel]))) if sel.any() else math.nan})
     return out
 
 
-def _central_median(depth_m: np.ndarray, box: Sequence[float], shrink: float) -> float:
-    """Median of the finite values in the central ``shrink`` part of a pixel box (NaN if none)."""
-    x1, y1, x2, y2 = (float(v) for v in box)
-    cx, cy, hw, hh = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) * shrink / 2, (y2 - y1) * shrink / 2
-    h, w = depth_m.shape
-    r1, r2 = max(0, int(cy - hh)), min(h, math.ceil(cy + hh))
-    c1, c2 = max(0, int(cx - hw)), min(w, math.ceil(cx + hw))
-    patch = depth_m[r1:r2, c1:c2]
-    patch = patch[np.isfinite(patch)]
-    return float(np.median(patch)) if patch.size else math.nan
+def object_distance_errors(detections: Any, disparity: Any, gt_depth_m: np.ndarray, shrink: float = 0.5,
+                           min_valid_px: int = 20) -> list[dict[str, Any]]:
+    """Per-object predicted vs GT distance (m): ``clearway.stereo.object_distances`` against the median
+    GT depth in the same central part of the box (``clearway.stereo.distance.box_depth_median``, the
+    DATA.md rule for LiDAR). Objects without GT are left out; an unknown prediction is ``NaN``."""
+    from ..stereo import object_distances
+    from ..stereo.distance import box_depth_median
 
-
-def _object_distances(detections: Any, disparity: Any, shrink: float = 0.5) -> np.ndarray:
-    """Private fallback of ``clearway.stereo.object_distances``: median metric depth in the box centre."""
-    z = disparity.depth_m()
-    return np.array([_central_median(z, b, shrink) for b in detections.xyxy], np.float32)
-
-
-def object_distance_errors(detections: Any, disparity: Any, gt_depth_m: np.ndarray, shrink: float = 0.5
-                           ) -> list[dict[str, Any]]:
-    """Per-object predicted vs GT distance (m): prediction from ``clearway.stereo.object_distances``
-    (fallback: median stereo depth in the box centre), GT = median GT depth in the same central part
-    (the DATA.md rule for LiDAR). Objects without GT or prediction are left out."""
-    try:
-        object_distances = _concept("clearway.stereo", "object_distances")
-    except NotBuiltError:
-        object_distances = _object_distances
-    pred = np.asarray(object_distances(detections, disparity, shrink=shrink), np.float64)
+    pred = np.asarray(object_distances(detections, disparity, shrink=shrink, min_valid_px=min_valid_px), np.float64)
+    gt, _ = box_depth_median(gt_depth_m, detections.xyxy, shrink)
     names = detections.class_name
-    out = []
-    for i, box in enumerate(detections.xyxy):
-        g = _central_median(gt_depth_m, box, shrink)
-        if math.isfinite(g) and math.isfinite(pred[i]):
-            out.append({"class": str(names[i]), "xyxy": [round(float(v), 1) for v in box], "gt_m": g,
-                        "pred_m": float(pred[i]), "error_m": float(pred[i] - g)})
-    return out
+    return [{"class": str(names[i]), "xyxy": [round(float(v), 1) for v in box], "gt_m": float(gt[i]),
+             "pred_m": float(pred[i]), "error_m": float(pred[i] - gt[i])}
+            for i, box in enumerate(detections.xyxy) if math.isfinite(gt[i])]
 
 
-def _disparity_fn(fn: Callable[..., Any] | None) -> Callable[..., Any]:
-    """``fn(left, right, params, geometry)``: the given function, or SGBM with the pair's geometry."""
+def _ceil16(x: float) -> int:
+    return int(16 * math.ceil(max(x, 16.0) / 16))
+
+
+def _disparity_fn(fn: Callable[..., Any] | None, params: Any, num_disparities: int | str | None
+                  ) -> Callable[..., Any]:
+    """``fn(left, right, sample, gt) -> Disparity``: the given function, or ``clearway.stereo.StereoMatcher``
+    with the ``[stereo]`` section ``params`` and the pair's geometry (``num_disparities``: a number,
+    ``"auto"`` = the dataset's range (Middlebury ``ndisp``, else the GT maximum) rounded up to 16, or
+    None = the config's)."""
     if fn is not None:
-        return lambda left, right, params, geometry: fn(left, right, params)
-    compute = _concept("clearway.stereo", "compute_disparity")
+        return lambda left, right, sample, gt: fn(left, right, params)
+    from ..config import StereoConfig
+    from ..stereo import StereoMatcher
 
-    def sgbm(left: np.ndarray, right: np.ndarray, params: Any, geometry: Any) -> Any:
-        geo = (1.0, 1.0, 0.0) if geometry is None else (geometry.focal_px, geometry.baseline_m, geometry.doffs)
-        return compute(left, right, geo, config=params)
+    base = params if params is not None else StereoConfig()
+
+    def sgbm(left: np.ndarray, right: np.ndarray, sample: L.StereoSample, gt: np.ndarray) -> Any:
+        cfg = base
+        if num_disparities == "auto":
+            geo = sample.geometry
+            nd = geo.ndisp if geo is not None and geo.ndisp else float(np.nanmax(gt))
+            cfg = base.model_copy(update={"num_disparities": _ceil16(nd)})
+        elif num_disparities is not None:
+            cfg = base.model_copy(update={"num_disparities": int(num_disparities)})
+        geo = sample.geometry
+        f, b, doffs = (1.0, 1.0, 0.0) if geo is None else (geo.focal_px, geo.baseline_m, geo.doffs)
+        return StereoMatcher(f, b, doffs, cfg).compute(left, right, allow_empty=True)
 
     return sgbm
 
@@ -531,60 +473,64 @@ def _disparity_fn(fn: Callable[..., Any] | None) -> Callable[..., Any]:
 def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[..., Any] | None = None,
                 bad_thresholds: Sequence[float] = (1.0, 2.0, 3.0), limit: int | None = None,
                 progress: bool = True, nonoccluded: bool = True, detector: Any = None,
-                shrink: float = 0.5) -> EvalResult:
-    """EPE, bad-N and coverage of a disparity method against GT, and metric distance MAE/RMSE by range.
+                shrink: float = 0.5, num_disparities: int | str | None = None) -> EvalResult:
+    """EPE, bad-N and coverage (``clearway.metrics.stereo.disparity_metrics``) of a disparity method
+    against GT, metric distance MAE/RMSE by range, and with a ``detector`` per-object distances.
 
-    ``disparity_fn(left, right, params) -> Disparity`` (default ``clearway.stereo.compute_disparity``
-    with ``params`` = the ``[stereo]`` config section). Errors are over pixels that have GT *and* a
-    valid prediction; coverage is the share of GT pixels with a valid prediction. Middlebury's
-    non-occluded mask is applied when ``nonoccluded``. With a ``detector`` (or a model name), the
-    per-object distance error by range is scored too (:func:`object_distance_errors`).
+    ``disparity_fn(left, right, params) -> Disparity`` replaces the default
+    ``clearway.stereo.StereoMatcher`` (``params`` = the ``[stereo]`` config section). Errors are over
+    pixels with GT *and* a valid prediction; coverage is the share of GT pixels with a valid
+    prediction. Middlebury's non-occluded mask is applied when ``nonoccluded``.
     """
-    fn = _disparity_fn(disparity_fn)
+    from ..metrics.stereo import disparity_metrics
+    from ..stereo.distance import depth_from_disparity
+
+    fn = _disparity_fn(disparity_fn, params, num_disparities)
     det = _detector(detector, {}) if detector is not None else None
     samples = L.read_stereo_dataset(data)
     if limit:
         samples = samples[:limit]
-    f_epe = _metric("clearway.metrics.stereo", "epe", _epe)
-    f_bad = _metric("clearway.metrics.stereo", "bad_n", _bad_n)
     items, all_pred_m, all_gt_m, objects = [], [], [], []
     for s in _progress(samples, "stereo", len(samples), progress):
         left, right = L.read_image(s.left), L.read_image(s.right)
-        disp = fn(left, right, params, s.geometry)
         gt = s.gt()
+        disp = fn(left, right, s, gt)
         if disp.values.shape != gt.shape:
             raise InputError(f"{s.name}: disparity {disp.values.shape} differs from GT {gt.shape}")
         has_gt = np.isfinite(gt) & (gt > 0)
         mask = s.gt_mask() if nonoccluded else None
         if mask is not None:
             has_gt &= mask
+        row: dict[str, Any] = {"name": s.name, "gt_pixels": int(has_gt.sum())}
+        try:
+            dm = disparity_metrics(disp.values, gt, disp.valid, has_gt, bad_thresholds)
+            row.update(coverage=dm["coverage"], epe=dm["epe"], **{f"bad{n:g}": dm[f"bad{n:g}"] for n in bad_thresholds})
+        except InputError as exc:
+            row.update(coverage=0.0, epe=None, note=str(exc))
         both = has_gt & disp.valid
-        p, g = disp.values[both], gt[both]
-        row: dict[str, Any] = {"name": s.name, "gt_pixels": int(has_gt.sum()),
-                               "coverage": float(both.sum() / has_gt.sum()) if has_gt.any() else None,
-                               "epe": f_epe(p, g) if p.size else None}
-        for n in bad_thresholds:
-            row[f"bad{n:g}"] = f_bad(p, g, n) if p.size else None
-        if s.geometry is not None and p.size:
+        if s.geometry is not None and both.any():
             geo = s.geometry
-            pred_m = geo.focal_px * geo.baseline_m / (p + geo.doffs)
-            gt_m = geo.focal_px * geo.baseline_m / (g + geo.doffs)
+            pred_m = depth_from_disparity(disp.values[both], geo.focal_px, geo.baseline_m, geo.doffs)
+            gt_m = depth_from_disparity(gt[both], geo.focal_px, geo.baseline_m, geo.doffs)
             row["distance_mae_m"] = float(np.mean(np.abs(pred_m - gt_m)))
             row["distance_rmse_m"] = float(np.sqrt(np.mean((pred_m - gt_m) ** 2)))
+            row["distance_median_ae_m"] = float(np.median(np.abs(pred_m - gt_m)))
             all_pred_m.append(pred_m)
             all_gt_m.append(gt_m)
         if det is not None and s.geometry is not None:
             geo = s.geometry
-            with np.errstate(divide="ignore", invalid="ignore"):
-                gt_m = np.where(np.isfinite(gt) & (gt + geo.doffs > 0), geo.focal_px * geo.baseline_m
-                                / (gt + geo.doffs), np.nan)
-            objs = object_distance_errors(det.detect(left), disp, gt_m, shrink)
+            gt_depth = depth_from_disparity(gt, geo.focal_px, geo.baseline_m, geo.doffs)  # all GT, occluded too
+            objs = object_distance_errors(det.detect(left), disp, gt_depth, shrink)
             for o in objs:
                 o["pair"] = s.name
             objects.extend(objs)
             row["objects"] = len(objs)
-        if s.note:
+        if s.note and "note" not in row:
             row["note"] = s.note
+        if num_disparities is not None and disparity_fn is None:
+            row["num_disparities"] = (_ceil16(s.geometry.ndisp if s.geometry is not None and s.geometry.ndisp
+                                              else float(np.nanmax(gt))) if num_disparities == "auto"
+                                      else int(num_disparities))
         items.append(row)
     metrics: dict[str, Any] = {"pairs": len(items)}
     for k in ("epe", "coverage", *[f"bad{n:g}" for n in bad_thresholds], "distance_mae_m", "distance_rmse_m"):
@@ -595,31 +541,54 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
     if det is not None:
         metrics["objects"] = len(objects)
         metrics["object_distance_by_range"] = (range_errors(np.array([o["pred_m"] for o in objects]),
-                                                            np.array([o["gt_m"] for o in objects]),
-                                                            (0.0, 10.0, 20.0, 30.0, 60.0, 100.0))
+                                                            np.array([o["gt_m"] for o in objects]), OBJECT_EDGES_M)
                                                if objects else [])
-    notes = ["EPE / bad-N over pixels with GT and a valid prediction; coverage = valid share of GT pixels",
+    notes = ["clearway.metrics.stereo: EPE / bad-N over pixels with GT and a valid prediction; "
+             "coverage = valid share of GT pixels",
              "means over pairs; distance by range pools the pixels of every pair with a calibration"]
+    if disparity_fn is None:
+        notes.append("disparity: clearway.stereo.StereoMatcher, num_disparities "
+                     f"{num_disparities if num_disparities is not None else getattr(params, 'num_disparities', 64)}")
     return EvalResult("stereo", str(data), metrics, items, {"ranges": ranges, "objects": objects}, notes)
 
 
 # --------------------------------------------------------------------------- synthetic scenes
 
+HARD_NUISANCES = frozenset({"dropout", "shake", "blur", "brightness", "distant_object"})
+"""Nuisances that make a synthetic frame "hard" (scenario ``nuisance``; pixel noise is on every frame)."""
 
-def eval_scene(folder: str | Path, config: Any, progress: bool = True) -> list[EvalResult]:
-    """Run the pipeline over a synthetic scene folder (``clearway.synthetic.read_scene``) and score
-    its grids and decisions against the scene's navigation labels."""
-    folder = Path(folder)
-    scene = _concept("clearway.synthetic", "read_scene")(folder)
-    frames = scene.frames() if callable(getattr(scene, "frames", None)) else scene.frames
-    labels = getattr(scene, "labels", None)
-    if labels is None or isinstance(labels, (str, Path)):
-        labels = L.read_navigation_labels(labels or folder / "labels.jsonl")
-    labels = [lab if isinstance(lab, L.NavLabel) else L._nav_label(dict(lab), str(folder), folder, False)
-              for lab in labels]
+
+def scene_labels(scene: Any) -> list[L.NavLabel]:
+    """Navigation labels of a :class:`clearway.synthetic.Scene`: GT grid per frame, and scenario
+    ``nuisance`` / ``clean`` by whether a :data:`HARD_NUISANCES` nuisance hits the frame."""
+    return [L.NavLabel(fr.navigation.frame, fr.navigation.obstacle_visible, fr.navigation.safe,
+                       fr.navigation.direction, np.asarray(fr.grid.occupancy, bool),
+                       "nuisance" if set(fr.nuisances) & HARD_NUISANCES else "clean")
+            for fr in scene.frames]
+
+
+def scene_config(config: Any, scene: Any, folder: str | Path) -> Any:
+    """``config`` with the scene's stereo calibration (``camera.yaml``) and GT grid size/range switched on."""
+    from ..config import with_overrides
+
+    return with_overrides(config, {
+        "stereo": {"enabled": True, "calibration": str(Path(folder) / "camera.yaml"), "rectified": True},
+        "grid": {"rows": scene.rules.rows, "cols": scene.rules.cols, "max_range_m": scene.rules.range_m}})
+
+
+def eval_scene(folder: str | Path, config: Any, progress: bool = True, stereo: bool = True) -> list[EvalResult]:
+    """Run the pipeline over a synthetic scene folder (``clearway.synthetic.read_scene``) and score its
+    raw vs smoothed grids and its decisions against the scene's GT (per scenario nuisance / clean).
+
+    With ``stereo`` the scene's calibration and grid size are applied (:func:`scene_config`)."""
+    from ..synthetic import read_scene
+
+    scene = read_scene(folder)
+    labels = scene_labels(scene)
     if not labels:
-        raise InputError(f"{folder}: the scene has no labels")
-    results = run_pipeline(config, frames, progress, len(labels))
+        raise InputError(f"{folder}: the scene has no frames")
+    cfg = scene_config(config, scene, folder) if stereo else config
+    results = run_pipeline(cfg, scene.stereo_frames(), progress, len(labels))
     out = [eval_navigation(labels, results, str(folder))]
     if all(r.grid is not None and r.grid_raw is not None for r in results.values()):
         out.insert(0, eval_grid(labels, results, str(folder)))
