@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from clearway.config import load_config
-from clearway.depth import quality
 from clearway.depth.stage import build, build_fusion
 from clearway.errors import ConfigError
 from clearway.pipeline import FunctionStage, Pipeline
@@ -80,17 +79,22 @@ def test_fusion_without_detections_is_a_clear_stage_error(config):
 
 
 def test_fastdepth_quality_on_shared_gt():
-    """FastDepth (trained on NYU) orders indoor depth well and is worse outdoors (see docs/depth.md)."""
+    """FastDepth (trained on NYU) orders indoor depth well and is worse outdoors (see docs/depth.md), scored
+    by ``clearway eval depth`` (eval.runners.eval_depth: the shared readers and clearway.metrics.depth)."""
     from clearway.depth import load_depth_estimator
+    from clearway.eval.runners import eval_depth
 
     est = load_depth_estimator(shared_path("models", "fast_depth_224.tflite"), threads=2)
-    samples = quality.shared_samples(shared_path())
-    scores = {s.name: quality.score(est, s) for s in samples if s.group in ("indoor", "outdoor")}
-    nyu, tum = scores["nyu/raw"], scores["tum/desk"]
-    assert nyu.delta1 > 0.8 and tum.delta1 > 0.8 and nyu.spearman > 0.6 and tum.spearman > 0.3
-    outdoor = [m for k, m in scores.items() if k.startswith("kitti/")]
-    assert len(outdoor) == 7
-    assert np.mean([m.delta1 for m in outdoor]) < min(nyu.delta1, tum.delta1)
+    r = eval_depth(shared_path("data", "depth"), est, progress=False, include_unregistered=True)
+    scores = {i["name"]: i for i in r.items}
+    nyu, tum = scores["nyu_raw/NYU"], scores["tum_rgbd/TUM"]
+    assert nyu["delta1"] > 0.8 and tum["delta1"] > 0.8 and nyu["spearman"] > 0.6 and tum["spearman"] > 0.3
+    outdoor = [m for k, m in scores.items() if k.startswith("kitti_object/")]
+    assert len(outdoor) == 7 and r.metrics["groups"]["outdoor"]["images"] == 7
+    assert np.mean([m["delta1"] for m in outdoor]) < min(nyu["delta1"], tum["delta1"])
+    # the numbers of docs/depth.md (median scaling): NYU AbsRel 0.102, outdoor mean delta1 0.348
+    assert nyu["abs_rel"] == pytest.approx(0.102, abs=2e-3)
+    assert r.metrics["groups"]["outdoor"]["delta1"] == pytest.approx(0.348, abs=5e-3)
 
 
 def test_benchmark_stand_in_detector_finds_kitti_cars(monkeypatch):

@@ -49,8 +49,9 @@ def test_direction_accuracy_and_action_mapping():
     s = navigation_scores([True, False, False], [True, False, True],
                           ["forward", "stop", "turn_left"], ["forward", "turn_left", "turn_left"])
     assert s.direction_accuracy == pytest.approx(2 / 3)
-    assert action_direction(Action.SLIGHT_RIGHT) == "turn_right"
-    assert action_is_safe("caution") and not action_is_safe(Action.STOP)
+    assert action_direction(Action.SLIGHT_RIGHT) == "forward" and action_direction(Action.TURN_RIGHT) == "turn_right"
+    assert action_is_safe("caution") and action_is_safe(Action.SLIGHT_LEFT)
+    assert not action_is_safe(Action.STOP) and not action_is_safe("turn_left")
     with pytest.raises(InputError, match="unknown direction"):
         navigation_scores([True], [True], ["left"], ["forward"])
     with pytest.raises(InputError, match="2 predictions for 1 labels"):

@@ -554,13 +554,11 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
 
 # --------------------------------------------------------------------------- synthetic scenes
 
-HARD_NUISANCES = frozenset({"dropout", "shake", "blur", "brightness", "distant_object"})
-"""Nuisances that make a synthetic frame "hard" (scenario ``nuisance``; pixel noise is on every frame)."""
-
-
 def scene_labels(scene: Any) -> list[L.NavLabel]:
     """Navigation labels of a :class:`clearway.synthetic.Scene`: GT grid per frame, and scenario
-    ``nuisance`` / ``clean`` by whether a :data:`HARD_NUISANCES` nuisance hits the frame."""
+    ``nuisance`` / ``clean`` by whether a ``clearway.synthetic.summary.HARD_NUISANCES`` nuisance hits it."""
+    from ..synthetic.summary import HARD_NUISANCES
+
     return [L.NavLabel(fr.navigation.frame, fr.navigation.obstacle_visible, fr.navigation.safe,
                        fr.navigation.direction, np.asarray(fr.grid.occupancy, bool),
                        "nuisance" if set(fr.nuisances) & HARD_NUISANCES else "clean")

@@ -27,15 +27,16 @@ from ..types import Action
 DIRECTIONS = ("forward", "turn_left", "turn_right", "stop")
 """The direction vocabulary of the navigation label format."""
 
-SAFE_ACTIONS = frozenset({Action.FORWARD, Action.CAUTION})
-"""Actions counted as a *safe* (go-on) prediction by default; every other action is *unsafe*."""
+SAFE_ACTIONS = frozenset({Action.FORWARD, Action.CAUTION, Action.SLIGHT_LEFT, Action.SLIGHT_RIGHT})
+"""Actions counted as a *safe* (go-on) prediction by default: the carrier keeps going (a slight step
+aside is advice while the path stays clear); ``turn_*`` and ``stop`` are *unsafe* (path blocked)."""
 
 _DIRECTION_OF = {
     Action.FORWARD: "forward",
     Action.CAUTION: "forward",
-    Action.SLIGHT_LEFT: "turn_left",
+    Action.SLIGHT_LEFT: "forward",
     Action.TURN_LEFT: "turn_left",
-    Action.SLIGHT_RIGHT: "turn_right",
+    Action.SLIGHT_RIGHT: "forward",
     Action.TURN_RIGHT: "turn_right",
     Action.STOP: "stop",
 }

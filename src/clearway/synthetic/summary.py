@@ -1,14 +1,12 @@
-"""Small metrics for the demo's evaluation summary against a synthetic scene's own ground truth.
+"""The demo's evaluation summary against a synthetic scene's own ground truth.
 
-TODO(lead): once ``clearway.metrics.grid`` / ``clearway.metrics.navigation`` (issue #9) are merged,
-point these at them; they are kept minimal and private to the demo until then.
-
-Navigation follows seed 003 eq. 4.1-4.3 with **"safe" as the positive class**, which is what makes
-eq. 4.2 a *false safe* rate: FP = predicted safe while the ground truth is unsafe, so
-``FSR = FP / (FP + TN)`` is the share of unsafe frames called safe (the dangerous error) and
-``FUR = FN / (FN + TP)`` the share of safe frames called unsafe (the annoying one).
-A decision counts as "safe" when its action lets the carrier go on: ``forward``, ``caution``,
-``slight_left``, ``slight_right``; ``turn_left``, ``turn_right`` and ``stop`` say the path ahead is blocked.
+The scores come from ``clearway.metrics.grid`` (positive class = obstacle) and
+``clearway.metrics.navigation`` (seed 003 eq. 4.1-4.3, **positive class = safe**: FP = predicted
+safe while the GT is unsafe, so ``FSR = FP / (FP + TN)`` is the share of unsafe frames called safe,
+the dangerous error, and ``FUR = FN / (FN + TP)`` the share of safe frames called unsafe), the same
+definitions ``clearway eval`` uses. A decision is "safe" when its action lets the carrier go on
+(:data:`clearway.metrics.navigation.SAFE_ACTIONS`: ``forward``, ``caution``, ``slight_left``,
+``slight_right``); ``turn_left``, ``turn_right`` and ``stop`` say the path ahead is blocked.
 """
 
 from __future__ import annotations
@@ -19,12 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from ..metrics import grid as grid_metrics
+from ..metrics import navigation as nav_metrics
+
 HARD_NUISANCES = frozenset({"dropout", "shake", "blur", "brightness", "distant_object"})
 """Nuisances that make a frame "hard" in the summary's split (pixel noise is on every frame)."""
-
-SAFE_ACTIONS = frozenset({"forward", "caution", "slight_left", "slight_right"})
-_DIRECTION_OF = {"forward": "forward", "caution": "forward", "slight_left": "forward", "slight_right": "forward",
-                 "turn_left": "turn_left", "turn_right": "turn_right", "stop": "stop"}
 
 
 def _occ(g: Any) -> np.ndarray:
@@ -32,50 +29,28 @@ def _occ(g: Any) -> np.ndarray:
 
 
 def grid_scores(pred: Sequence[Any], gt: Sequence[Any]) -> dict[str, float]:
-    """Per-cell accuracy, per-frame exact-match accuracy, cell precision and recall of grids vs GT grids.
-
-    ``pred`` and ``gt`` are equal-length sequences of ``ObstacleGrid`` (or bool arrays) of equal shape.
-    """
+    """Per-cell accuracy, precision and recall (``clearway.metrics.grid.cell_scores``) and per-frame
+    exact-match accuracy of grids vs GT grids (``ObstacleGrid`` or bool arrays of one shape)."""
     if len(pred) != len(gt) or not gt:
         raise ValueError(f"need equal, non-empty grid sequences, got {len(pred)} and {len(gt)}")
-    p = np.stack([_occ(g) for g in pred])
-    t = np.stack([_occ(g) for g in gt])
-    if p.shape != t.shape:
-        raise ValueError(f"grid shapes differ: {p.shape[1:]} vs {t.shape[1:]}")
-    tp = int((p & t).sum())
-    fp = int((p & ~t).sum())
-    fn = int((~p & t).sum())
-    return {
-        "cell_accuracy": float((p == t).mean()),
-        "frame_accuracy": float((p == t).all(axis=(1, 2)).mean()),
-        "precision": tp / (tp + fp) if tp + fp else math.nan,
-        "recall": tp / (tp + fn) if tp + fn else math.nan,
-    }
+    p, t = [_occ(g) for g in pred], [_occ(g) for g in gt]
+    c = grid_metrics.cell_scores(p, t)
+    return {"cell_accuracy": c.accuracy, "frame_accuracy": float(np.mean([(a == b).all() for a, b in zip(p, t)])),
+            "precision": c.precision, "recall": c.recall}
 
 
 def navigation_scores(pred_safe: Sequence[bool], gt_safe: Sequence[bool]) -> dict[str, float]:
-    """Seed 003 eq. 4.1-4.3 with safe = positive: accuracy, FSR = FP/(FP+TN), FUR = FN/(FN+TP), and the counts."""
+    """``clearway.metrics.navigation.navigation_scores`` as a flat dict: accuracy, fsr, fur and the counts."""
     if len(pred_safe) != len(gt_safe) or not gt_safe:
         raise ValueError(f"need equal, non-empty sequences, got {len(pred_safe)} and {len(gt_safe)}")
-    p = np.asarray(pred_safe, bool)
-    t = np.asarray(gt_safe, bool)
-    tp, tn = int((p & t).sum()), int((~p & ~t).sum())
-    fp, fn = int((p & ~t).sum()), int((~p & t).sum())
-    return {
-        "accuracy": (tp + tn) / len(t),
-        "fsr": fp / (fp + tn) if fp + tn else math.nan,
-        "fur": fn / (fn + tp) if fn + tp else math.nan,
-        "tp": tp, "tn": tn, "fp": fp, "fn": fn,
-    }
+    s = nav_metrics.navigation_scores(pred_safe, gt_safe)
+    c = s.confusion
+    return {"accuracy": s.accuracy, "fsr": s.false_safe_rate, "fur": s.false_unsafe_rate,
+            "tp": c.tp, "tn": c.tn, "fp": c.fp, "fn": c.fn}
 
 
-def action_is_safe(action: str) -> bool:
-    return action in SAFE_ACTIONS
-
-
-def direction_of(action: str) -> str:
-    """Map a decision action onto the GT direction vocabulary (forward / turn_left / turn_right / stop)."""
-    return _DIRECTION_OF.get(action, "stop")
+action_is_safe = nav_metrics.action_is_safe
+direction_of = nav_metrics.action_direction
 
 
 def distance_mae(pred: Sequence[Any], gt: Sequence[Any]) -> tuple[float, int]:
@@ -146,7 +121,7 @@ def summarize(scene: Any, records: Sequence[Mapping[str, Any]]) -> dict[str, Any
     actions = [(r.get("decision") or {}).get("action", "stop") for r in records]
     gt_nav = [fr.navigation for fr in scene.frames]
     nav = navigation_scores([action_is_safe(a) for a in actions], [n.safe for n in gt_nav])
-    direction_acc = float(np.mean([direction_of(a) == n.direction for a, n in zip(actions, gt_nav)]))
+    direction_acc = nav_metrics.direction_accuracy([direction_of(a) for a in actions], [n.direction for n in gt_nav])
     mae_raw, n_raw = distance_mae(raw, gt_grids)
     mae_smooth, n_smooth = distance_mae(smooth, gt_grids)
     box_errs: list[float] = []
@@ -164,8 +139,8 @@ def summarize(scene: Any, records: Sequence[Mapping[str, Any]]) -> dict[str, Any
                            "smoothed": grid_scores([smooth[i] for i in idx],
                                                    [gt_grids[i] for i in idx])["cell_accuracy"]}
     # seed 000 Fig. 4's measure: predicted "obstacle visible" = any occupied cell, vs GT visibility
-    vis = np.array([fr.navigation.obstacle_visible for fr in scene.frames])
-    visibility = {name: float((np.array([_occ(g).any() for g in grids]) == vis).mean())
+    vis = [fr.navigation.obstacle_visible for fr in scene.frames]
+    visibility = {name: grid_metrics.frame_scores([_occ(g) for g in grids], vis).accuracy
                   for name, grids in (("raw", raw), ("smoothed", smooth))}
     totals = [float(r.get("timings_ms", {}).get("total", math.nan)) for r in records]
     warnings = [w for r in records for w in r.get("warnings", [])]
