@@ -135,8 +135,34 @@ def test_cli_bench_quick_with_stand_in_stages(tmp_path):
         assert key in res.output
     data = json.loads(out_json.read_text())
     assert len(data["configs"]) == 2 and data["configs"][0]["frames"] == 12
-    assert "clearway.grid.benchmarks" in data["micro_skipped"] or data["micro"]
+    # every concept's micro-benchmark module is collected, in the agreed order
+    assert data["micro_skipped"] == []
+    modules = list(dict.fromkeys(r.split(".")[0] for r in (row["name"] for row in data["micro"])))
+    assert modules[:2] == ["detect", "grid"] and set(modules) >= {"detect", "grid", "depth", "stereo", "reasoning",
+                                                                  "io"}
     assert "| detector.inference |" in out_md.read_text().replace("|   detector", "| detector")
+
+
+def test_cli_bench_quick_on_fixture_models(tmp_path, monkeypatch):
+    """``clearway bench --quick`` on real fixture models (registry names resolved from the shared folder),
+    two presets side by side: per-stage table incl. detector post-processing and grid smoothing, FPS, ratios."""
+    monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))
+    out_json = tmp_path / "b.json"
+    res = CliRunner().invoke(cli, ["bench", "--preset", "mcu", "--preset", "pi", "--quick", "--frames", "8",
+                                   "--warmup", "1", "--json", str(out_json)])
+    assert res.exit_code == 0, res.output
+    assert "[mcu] per-stage timings (ms)" in res.output and "[pi] per-stage timings (ms)" in res.output
+    assert "stage medians side by side" in res.output
+    data = json.loads(out_json.read_text())
+    mcu, pi = data["configs"]
+    for c in (mcu, pi):
+        assert c["error_frames"] == 0 and c["frames"] == 8
+        for key in ("detector.preprocess", "detector.inference", "detector.postprocess", "grid.project", "grid.smooth"):
+            assert c["stages_ms"][key]["n"] == 8 and c["stages_ms"][key]["median"] > 0
+        assert c["e2e_fps"] > 0 and c["inference_fps"]["detector.inference"] > c["e2e_fps"] * 0.5
+        assert c["models"][0]["size_bytes"] > 0 and c["models"][0]["params"] > 0
+    assert mcu["frame_size"] == [96, 72] and pi["frame_size"] == [320, 240]
+    assert pi["speed_vs_first"] == pytest.approx(mcu["latency_ms"]["median"] / pi["latency_ms"]["median"])
 
 
 def test_cli_bench_reports_failures(tmp_path):
