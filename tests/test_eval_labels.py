@@ -68,12 +68,13 @@ def test_kitti_labels_malformed(tmp_path):
 
 
 def test_calibrations_real_files():
-    mb = L.read_middlebury_calib(shared_path("data", "stereo", "middlebury2014_Q", "Adirondack", "calib.txt"))
-    assert (mb.focal_px, mb.doffs, mb.ndisp) == (1038.018, 53.271, 73) and mb.baseline_m == pytest.approx(0.176252)
-    k = L.kitti_stereo_geometry(shared_path("data", "stereo", "kitti_object_000107", "calib", "000107.txt"))
+    mb = L.stereo_geometry(shared_path("data", "stereo", "middlebury2014_Q", "Adirondack", "calib.txt"))
+    assert (mb.focal_px, mb.ndisp) == (1038.018, 73) and mb.doffs == pytest.approx(53.271)
+    assert mb.baseline_m == pytest.approx(0.176252)
+    k = L.stereo_geometry(shared_path("data", "stereo", "kitti_object_000107", "calib", "000107.txt"))
     assert k.focal_px == pytest.approx(721.5377) and k.baseline_m == pytest.approx(0.53273, abs=1e-5)
     assert k.focal_px * k.baseline_m == pytest.approx(384.38, abs=0.01)  # DATA.md: Z = 384.38 / d
-    ds = L.drivingstereo_geometry(shared_path("data", "stereo", "drivingstereo", "calib_2018-07-11-14-48-52.txt"))
+    ds = L.stereo_geometry(shared_path("data", "stereo", "drivingstereo", "calib_2018-07-11-14-48-52.txt"))
     assert ds.focal_px * ds.baseline_m == pytest.approx(546.5, abs=0.1)  # DATA.md: Z = 546.5 / d
 
 

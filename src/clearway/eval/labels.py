@@ -258,61 +258,19 @@ class StereoGeometry:
     ndisp: int | None = None
 
 
-def _key_values(path: Path) -> dict[str, str]:
+def stereo_geometry(path: str | Path) -> StereoGeometry:
+    """Rectified geometry of a calibration file, read by ``clearway.stereo.load_calibration`` (KITTI
+    object ``P2``/``P3``; KITTI raw / DrivingStereo ``P_rect_*`` with the ``|T|`` baseline when the
+    half-size file keeps the full-size ``P_rect[0,3]``; Middlebury ``calib.txt``; OpenCV YAML/JSON),
+    plus Middlebury's ``ndisp`` when the file has one."""
+    from ..stereo import load_calibration
+
+    path = Path(path)
     if not path.is_file():
         raise InputError(f"calibration file not found: {path}")
-    out: dict[str, str] = {}
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        line = line.strip()
-        if not line:
-            continue
-        sep = "=" if "=" in line and (":" not in line or line.index("=") < line.index(":")) else ":"
-        if sep not in line:
-            raise InputError(f"{path}:{lineno}: expected 'key{sep} value', got {line[:40]!r}")
-        key, value = line.split(sep, 1)
-        out[key.strip()] = value.strip()
-    return out
-
-
-def read_middlebury_calib(path: str | Path) -> StereoGeometry:
-    """MiddEval3 ``calib.txt`` (``cam0=[f 0 cx; ...]``, ``doffs``, ``baseline`` in mm, ``ndisp``)."""
-    path = Path(path)
-    kv = _key_values(path)
-    try:
-        cam0 = [float(v) for v in kv["cam0"].strip("[]").replace(";", " ").split()]
-        return StereoGeometry(cam0[0], float(kv["baseline"]) / 1000.0, float(kv["doffs"]), int(kv["ndisp"]))
-    except (KeyError, ValueError, IndexError) as exc:
-        raise InputError(f"{path}: malformed Middlebury calibration ({exc})") from None
-
-
-def read_kitti_calib(path: str | Path) -> dict[str, np.ndarray]:
-    """KITTI object calibration (``P0..P3``, ``R0_rect``, ``Tr_velo_to_cam``, ...) as float64 arrays."""
-    path = Path(path)
-    out = {}
-    for key, value in _key_values(path).items():
-        try:
-            out[key] = np.array([float(v) for v in value.split()], dtype=np.float64)
-        except ValueError:
-            raise InputError(f"{path}: non-numeric values for {key}") from None
-    return out
-
-
-def kitti_stereo_geometry(path: str | Path) -> StereoGeometry:
-    """Colour-camera (P2/P3) geometry of a KITTI calib file: ``B = (P2[0,3] - P3[0,3]) / f``."""
-    cal = read_kitti_calib(path)
-    if "P2" not in cal or "P3" not in cal or cal["P2"].size != 12 or cal["P3"].size != 12:
-        raise InputError(f"{path}: needs 3x4 P2 and P3 matrices")
-    f = float(cal["P2"][0])
-    return StereoGeometry(f, float(cal["P2"][3] - cal["P3"][3]) / f)
-
-
-def drivingstereo_geometry(path: str | Path) -> StereoGeometry:
-    """DrivingStereo half-size calibration: ``f = P_rect_101[0,0]``, ``B = |T_103|`` (DATA.md: a proxy)."""
-    cal = read_kitti_calib(path)
-    try:
-        return StereoGeometry(float(cal["P_rect_101"][0]), float(np.linalg.norm(cal["T_103"])))
-    except KeyError as exc:
-        raise InputError(f"{path}: missing {exc} in DrivingStereo calibration") from None
+    cal = load_calibration(path)
+    m = re.search(r"^\s*ndisp\s*=\s*(\d+)", path.read_text(encoding="utf-8", errors="replace"), re.M)
+    return StereoGeometry(cal.focal_px, cal.baseline_m, cal.doffs, int(m.group(1)) if m else None)
 
 
 # --------------------------------------------------------------------------- detection labels
@@ -624,7 +582,7 @@ def read_depth_dataset(path: str | Path, lidar: str = "filtered") -> list[DepthS
                                    registered=False, note="raw Kinect depth is not registered to the RGB image",
                                    group="indoor"))
         elif (d / "disp0GT.pfm").is_file() and (d / "calib.txt").is_file():
-            geo = read_middlebury_calib(d / "calib.txt")
+            geo = stereo_geometry(d / "calib.txt")
             out.append(DepthSample(f"{d.name}", d / "im0.png",
                                    lambda g=d / "disp0GT.pfm", c=geo, m=d / "mask0nocc.png": _mb_depth(g, c, m),
                                    note="non-occluded GT pixels", group="indoor-stereo"))
@@ -647,7 +605,7 @@ def read_stereo_dataset(path: str | Path, lidar: str = "filtered") -> list[Stere
         if (d / "disp0GT.pfm").is_file():
             mask = d / "mask0nocc.png"
             out.append(StereoSample(d.name, d / "im0.png", d / "im1.png", lambda g=d / "disp0GT.pfm": read_pfm(g),
-                                    read_middlebury_calib(d / "calib.txt"),
+                                    stereo_geometry(d / "calib.txt"),
                                     (lambda m=mask: _read_unchanged(m, "mask") == 255) if mask.is_file() else None))
         elif (d / "disp2.png").is_file() and (d / "im2.png").is_file():
             out.append(StereoSample(d.name, d / "im2.png", d / "im6.png",
@@ -659,11 +617,11 @@ def read_stereo_dataset(path: str | Path, lidar: str = "filtered") -> list[Stere
                 out.append(StereoSample(f"{d.name}/{stem}", d / "image_2" / f"{stem}.png",
                                         d / "image_3" / f"{stem}.png",
                                         lambda g=gt: read_disparity_png(g, 256.0),
-                                        kitti_stereo_geometry(d / "calib" / f"{stem}.txt"),
+                                        stereo_geometry(d / "calib" / f"{stem}.txt"),
                                         note="GT from one LiDAR scan (sparse)"))
         elif list(d.glob("*-disparity.png")):
             calibs = sorted(d.glob("calib*.txt"))
-            geo = drivingstereo_geometry(calibs[0]) if calibs else None
+            geo = stereo_geometry(calibs[0]) if calibs else None
             for gt in sorted(d.glob("*-disparity.png")):
                 stem = gt.name[: -len("-disparity.png")]
                 out.append(StereoSample(stem, d / f"{stem}-left.jpg", d / f"{stem}-right.jpg",
