@@ -306,12 +306,15 @@ def test_report_writes_all_plots(tmp_path):
 # --------------------------------------------------------------------------- with other helpers' modules
 
 
-def test_eval_detection_real_detector():
-    detect = pytest.importorskip("clearway.detect")
-    model = shared_path("models", "yolov8n_int8.onnx")
-    det = detect.load_detector(model, conf=0.001)
-    r = runners.eval_detection(shared_path("data", "detection", "coco128_train2017_subset"), det, progress=False)
-    assert 0.2 < r.metrics["map50"] <= 1.0 and r.metrics["map50_95"] < r.metrics["map50"]
+def test_eval_detection_matches_detection_parity():
+    """``clearway eval detection`` wiring (load_detector at the ultralytics-val settings, metrics.detection)
+    reproduces docs/detection.md's parity numbers for YOLOv8n int8 TFLite on the COCO subset."""
+    model = shared_path("models", "yolov8n_full_integer_quant.tflite")
+    r = runners.eval_detection(shared_path("data", "detection", "coco128_train2017_subset"), model, progress=False)
+    m = r.metrics
+    assert m["format"] == "yolo" and m["images"] == 40 and m["gt_boxes"] == 362
+    assert m["map50"] == pytest.approx(0.6239, abs=5e-4) and m["map50_95"] == pytest.approx(0.4419, abs=5e-4)
+    assert m["precision"] == pytest.approx(0.638, abs=2e-3) and m["recall"] == pytest.approx(0.467, abs=2e-3)
 
 
 def test_eval_depth_real_model():
@@ -335,6 +338,34 @@ def test_eval_synthetic_scene(tmp_path):
     folder = write(tmp_path / "scene")
     results = runners.eval_scene(folder, load_config(write_config(tmp_path / "s.toml")), progress=False)
     assert results[-1].kind == "navigation" and results[-1].metrics["overall"]["n"] > 0
+
+
+def test_eval_scene_real_stereo_pipeline(tmp_path):
+    """A generated scene through the real stereo pipeline (scene calibration and grid switched on)."""
+    from clearway.synthetic import generate_scene, write_scene
+    from clearway.synthetic.scene import StereoCameraSpec
+
+    scene = generate_scene("street", 0, nuisances=True, duration_s=0.5,
+                           camera=StereoCameraSpec(width=192, height=108, fps=12))
+    folder = write_scene(scene, tmp_path / "scene")
+    grid, nav = runners.eval_scene(folder, load_config(), progress=False)
+    n = len(scene)
+    assert grid.kind == "grid" and grid.metrics["frames"] == n and "cell_smoothed" in grid.metrics
+    assert grid.metrics["cell_raw"]["n"] == n * scene.rules.rows * scene.rules.cols
+    labels = runners.scene_labels(scene)
+    assert [lab.safe for lab in labels] == [f.navigation.safe for f in scene]
+    assert {lab.scenario for lab in labels} <= {"nuisance", "clean"}
+    c = nav.metrics["overall"]["confusion"]
+    assert c["tp"] + c["fp"] + c["tn"] + c["fn"] == n and nav.metrics["positive_class"] == "safe"
+
+
+def test_eval_stereo_num_disparities_auto_real_sgbm():
+    data = shared_path("data", "stereo", "middlebury2014_Q")
+    r = runners.eval_stereo(data, load_config().stereo, limit=1, progress=False, num_disparities="auto")
+    assert r.items[0]["name"] == "Adirondack" and r.items[0]["num_disparities"] == 80  # ndisp 73 -> 80
+    assert r.metrics["bad2"] < 0.1 and r.metrics["coverage"] > 0.8
+    res = CliRunner().invoke(cli, ["eval", "stereo", str(data), "--num-disparities", "50", "--no-progress"])
+    assert res.exit_code == 2 and "multiple of 16" in res.output
 
 
 def test_eval_stereo_per_object_distance():

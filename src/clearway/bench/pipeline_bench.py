@@ -424,17 +424,24 @@ def _size(b: int | None) -> str:
     return f"{b / 2**20:.2f} MiB" if b >= 2**20 else f"{b / 1024:.1f} KiB"
 
 
+def _median(r: BenchResult, key: str) -> float:
+    s = r.stages.get(key)
+    return s.median if s is not None else math.nan
+
+
 def summary_rows(results: Sequence[BenchResult]) -> list[list[str]]:
     rows = []
     for r in results:
         inf = ", ".join(f"{k.split('.')[0]} {_f(v, 1)}" for k, v in r.inference_fps.items()) or "-"
         rows.append([r.label, f"{r.frame_size[0]}x{r.frame_size[1]}", _f(r.latency.median), _f(r.latency.p95),
-                     _f(r.e2e_fps, 1), inf, _f(r.peak_rss_mb, 0), _f(_ratio(results[0], r), 2)])
+                     _f(r.e2e_fps, 1), inf, _f(_median(r, "detector.postprocess")), _f(_median(r, "grid")),
+                     _f(_median(r, "grid.smooth")), _f(r.peak_rss_mb, 0), _f(_ratio(results[0], r), 2)])
     return rows
 
 
 SUMMARY_HEADER = ["config", "frame", "latency median ms", "latency p95 ms", "end-to-end FPS",
-                  "inference FPS", "peak RSS MiB", "speed vs first"]
+                  "inference FPS", "detector post ms", "grid stage ms", "grid.smooth ms", "peak RSS MiB",
+                  "speed vs first"]
 STAGE_HEADER = ["stage", "median", "mean", "std", "p95", "min", "max"]
 
 
