@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config
-from ..errors import InputError, ModelError, SourceError
+from ..errors import InputError, SourceError
 from ..timing import Stats
 from ..types import Frame
 
@@ -159,7 +159,7 @@ def source_frames(path: str | Path, config: Config, limit: int = 120) -> list[Fr
 
 @dataclass
 class ModelFacts:
-    """Size and parameter count of one model file (``params`` None when unknown)."""
+    """Size, parameter count and MACs of one model file (from ``clearway.models.model_facts``; None = unknown)."""
 
     section: str
     name: str
@@ -167,73 +167,29 @@ class ModelFacts:
     size_bytes: int | None
     params: int | None
     how: str
+    macs: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
 
 
-def onnx_param_count(path: str | Path) -> int:
-    """Number of weights in an ONNX model: the sum of the sizes of its initializers."""
-    import onnx
-
-    model = onnx.load(str(path), load_external_data=False)
-    return int(sum(math.prod(t.dims) for t in model.graph.initializer))
-
-
-def tflite_param_count(path: str | Path) -> int:
-    """Number of weights in a TFLite model: elements of constant tensors (op inputs that no op
-    produces and that are not graph inputs)."""
-    from ..errors import require
-
-    interp_mod = require("ai_edge_litert.interpreter", "tflite", "counting TFLite parameters")
-    interp = interp_mod.Interpreter(model_path=str(path))
-    ops = interp._get_ops_details()
-    produced = {int(t) for op in ops for t in op["outputs"]}
-    graph_inputs = {int(d["index"]) for d in interp.get_input_details()}
-    consts = {int(t) for op in ops for t in op["inputs"] if t >= 0} - produced - graph_inputs
-    sizes = {int(d["index"]): int(np.prod(d["shape"])) for d in interp.get_tensor_details()}
-    return int(sum(sizes.get(t, 0) for t in consts))
-
-
-def _resolve_model(name: str) -> Path | None:
-    p = Path(name).expanduser()
-    if p.is_file():
-        return p
-    try:
-        from ..models import resolve_model  # detect helper's registry
-    except ImportError:
-        return None
-    try:
-        return Path(resolve_model(name))
-    except Exception:
-        return None
-
-
 def model_facts(section: str, name: str) -> ModelFacts:
-    """Facts for the model ``name`` of config section ``section`` (registry facts when available)."""
-    path = _resolve_model(name)
-    if path is None:
-        return ModelFacts(section, name, None, None, None, "not resolved")
-    size = path.stat().st_size
-    try:
-        from .. import models as registry
+    """Facts for the model ``name`` (registry name or path) of config section ``section``:
+    ``clearway.models.model_facts`` (ONNX initializers / TFLite constant tensors, MACs)."""
+    from ..errors import ClearwayError
+    from ..models import model_facts as registry_facts
+    from ..models import resolve_model
 
-        facts_fn = getattr(registry, "model_facts", None)
-        if callable(facts_fn):
-            facts = facts_fn(path)
-            params = facts.get("params") if isinstance(facts, dict) else getattr(facts, "params", None)
-            if params is not None:
-                return ModelFacts(section, name, str(path), size, int(params), "clearway.models")
-    except ImportError:
-        pass
     try:
-        if path.suffix == ".onnx":
-            return ModelFacts(section, name, str(path), size, onnx_param_count(path), "onnx initializers")
-        if path.suffix == ".tflite":
-            return ModelFacts(section, name, str(path), size, tflite_param_count(path), "tflite constant tensors")
-    except (ImportError, ModelError, ValueError, RuntimeError) as exc:
-        return ModelFacts(section, name, str(path), size, None, f"file size only ({exc})")
-    return ModelFacts(section, name, str(path), size, None, "file size only")
+        path = Path(resolve_model(name))
+    except ClearwayError:
+        return ModelFacts(section, name, None, None, None, "not resolved")
+    try:
+        f = registry_facts(path)
+    except ClearwayError as exc:
+        return ModelFacts(section, name, str(path), path.stat().st_size, None, f"file size only ({exc})")
+    how = {".onnx": "onnx initializers", ".tflite": "tflite constant tensors"}.get(path.suffix.lower(), "file size")
+    return ModelFacts(section, name, str(path), f.size_bytes, f.parameters, how, f.macs)
 
 
 def config_models(config: Config) -> list[ModelFacts]:
@@ -442,6 +398,7 @@ def summary_rows(results: Sequence[BenchResult]) -> list[list[str]]:
 SUMMARY_HEADER = ["config", "frame", "latency median ms", "latency p95 ms", "end-to-end FPS",
                   "inference FPS", "detector post ms", "grid stage ms", "grid.smooth ms", "peak RSS MiB",
                   "speed vs first"]
+MODEL_HEADER = ["config", "section", "model", "size", "params", "MACs", "from"]
 STAGE_HEADER = ["stage", "median", "mean", "std", "p95", "min", "max"]
 
 
@@ -475,8 +432,8 @@ def stage_comparison_rows(results: Sequence[BenchResult], order: Sequence[str]) 
 
 
 def model_rows(results: Sequence[BenchResult]) -> list[list[str]]:
-    return [[r.label, m.section, m.name, _size(m.size_bytes), "-" if m.params is None else f"{m.params:,}", m.how]
-            for r in results for m in r.models]
+    return [[r.label, m.section, m.name, _size(m.size_bytes), "-" if m.params is None else f"{m.params:,}",
+             "-" if m.macs is None else f"{m.macs / 1e9:.2f} G", m.how] for r in results for m in r.models]
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -515,7 +472,7 @@ def format_table(results: Sequence[BenchResult]) -> str:
                      + _table(["stage", *[r.label for r in results]], stage_comparison_rows(results, order)))
     mrows = model_rows(results)
     if mrows:
-        parts.append("\nmodels\n" + _table(["config", "section", "model", "size", "params", "from"], mrows))
+        parts.append("\nmodels\n" + _table(MODEL_HEADER, mrows))
     parts.append("\n" + "\n".join(_notes(results)))
     return "\n".join(parts)
 
@@ -533,7 +490,7 @@ def to_markdown(results: Sequence[BenchResult], machine: dict[str, Any] | None =
                   _md(["stage", *[r.label for r in results]], stage_comparison_rows(results, order)), ""]
     mrows = model_rows(results)
     if mrows:
-        parts += ["## Models", "", _md(["config", "section", "model", "size", "params", "from"], mrows), ""]
+        parts += ["## Models", "", _md(MODEL_HEADER, mrows), ""]
     parts += [f"- {n}" for n in _notes(results)]
     return "\n".join(parts) + "\n"
 
