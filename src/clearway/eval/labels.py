@@ -258,61 +258,19 @@ class StereoGeometry:
     ndisp: int | None = None
 
 
-def _key_values(path: Path) -> dict[str, str]:
+def stereo_geometry(path: str | Path) -> StereoGeometry:
+    """Rectified geometry of a calibration file, read by ``clearway.stereo.load_calibration`` (KITTI
+    object ``P2``/``P3``; KITTI raw / DrivingStereo ``P_rect_*`` with the ``|T|`` baseline when the
+    half-size file keeps the full-size ``P_rect[0,3]``; Middlebury ``calib.txt``; OpenCV YAML/JSON),
+    plus Middlebury's ``ndisp`` when the file has one."""
+    from ..stereo import load_calibration
+
+    path = Path(path)
     if not path.is_file():
         raise InputError(f"calibration file not found: {path}")
-    out: dict[str, str] = {}
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        line = line.strip()
-        if not line:
-            continue
-        sep = "=" if "=" in line and (":" not in line or line.index("=") < line.index(":")) else ":"
-        if sep not in line:
-            raise InputError(f"{path}:{lineno}: expected 'key{sep} value', got {line[:40]!r}")
-        key, value = line.split(sep, 1)
-        out[key.strip()] = value.strip()
-    return out
-
-
-def read_middlebury_calib(path: str | Path) -> StereoGeometry:
-    """MiddEval3 ``calib.txt`` (``cam0=[f 0 cx; ...]``, ``doffs``, ``baseline`` in mm, ``ndisp``)."""
-    path = Path(path)
-    kv = _key_values(path)
-    try:
-        cam0 = [float(v) for v in kv["cam0"].strip("[]").replace(";", " ").split()]
-        return StereoGeometry(cam0[0], float(kv["baseline"]) / 1000.0, float(kv["doffs"]), int(kv["ndisp"]))
-    except (KeyError, ValueError, IndexError) as exc:
-        raise InputError(f"{path}: malformed Middlebury calibration ({exc})") from None
-
-
-def read_kitti_calib(path: str | Path) -> dict[str, np.ndarray]:
-    """KITTI object calibration (``P0..P3``, ``R0_rect``, ``Tr_velo_to_cam``, ...) as float64 arrays."""
-    path = Path(path)
-    out = {}
-    for key, value in _key_values(path).items():
-        try:
-            out[key] = np.array([float(v) for v in value.split()], dtype=np.float64)
-        except ValueError:
-            raise InputError(f"{path}: non-numeric values for {key}") from None
-    return out
-
-
-def kitti_stereo_geometry(path: str | Path) -> StereoGeometry:
-    """Colour-camera (P2/P3) geometry of a KITTI calib file: ``B = (P2[0,3] - P3[0,3]) / f``."""
-    cal = read_kitti_calib(path)
-    if "P2" not in cal or "P3" not in cal or cal["P2"].size != 12 or cal["P3"].size != 12:
-        raise InputError(f"{path}: needs 3x4 P2 and P3 matrices")
-    f = float(cal["P2"][0])
-    return StereoGeometry(f, float(cal["P2"][3] - cal["P3"][3]) / f)
-
-
-def drivingstereo_geometry(path: str | Path) -> StereoGeometry:
-    """DrivingStereo half-size calibration: ``f = P_rect_101[0,0]``, ``B = |T_103|`` (DATA.md: a proxy)."""
-    cal = read_kitti_calib(path)
-    try:
-        return StereoGeometry(float(cal["P_rect_101"][0]), float(np.linalg.norm(cal["T_103"])))
-    except KeyError as exc:
-        raise InputError(f"{path}: missing {exc} in DrivingStereo calibration") from None
+    cal = load_calibration(path)
+    m = re.search(r"^\s*ndisp\s*=\s*(\d+)", path.read_text(encoding="utf-8", errors="replace"), re.M)
+    return StereoGeometry(cal.focal_px, cal.baseline_m, cal.doffs, int(m.group(1)) if m else None)
 
 
 # --------------------------------------------------------------------------- detection labels
@@ -508,21 +466,31 @@ def read_kitti_dataset(root: str | Path) -> list[DetectionSample]:
     return out
 
 
-def read_detection_dataset(path: str | Path) -> tuple[str, list[DetectionSample]]:
-    """Recognise and read a detection dataset: COCO JSON file/folder, YOLO folder or KITTI folder."""
+def read_detection_dataset(path: str | Path, fmt: str = "auto") -> tuple[str, list[DetectionSample]]:
+    """Recognise and read a detection dataset: YOLO folder, COCO JSON file/folder or KITTI folder.
+
+    ``fmt="auto"`` prefers a folder's YOLO labels (``labels/`` + ``classes.txt``, what ``ultralytics val``
+    scores) over an ``instances*.json`` beside them; ``"coco"``, ``"yolo"`` or ``"kitti"`` force one.
+    """
     path = Path(path)
-    if path.is_file() and path.suffix == ".json":
+    if fmt not in ("auto", "coco", "yolo", "kitti"):
+        raise InputError(f"detection format must be auto, coco, yolo or kitti, got {fmt!r}")
+    if path.is_file() and path.suffix == ".json" and fmt in ("auto", "coco"):
         return "coco", read_coco_dataset(path)
     if not path.is_dir():
         raise InputError(f"detection dataset not found: {path}")
     jsons = sorted(path.glob("instances*.json"))
-    if jsons:
-        return "coco", read_coco_dataset(jsons[0])
-    if (path / "labels").is_dir():
+    yolo = (path / "labels").is_dir() and (path / "classes.txt").is_file()
+    if fmt == "yolo" or (fmt == "auto" and yolo):
         return "yolo", read_yolo_dataset(path)
-    if (path / "label_2").is_dir():
+    if jsons and fmt in ("auto", "coco"):
+        return "coco", read_coco_dataset(jsons[0])
+    if (path / "label_2").is_dir() and fmt in ("auto", "kitti"):
         return "kitti", read_kitti_dataset(path)
-    raise InputError(f"{path}: not a COCO (instances*.json), YOLO (labels/) or KITTI (label_2/) dataset")
+    if fmt == "auto" and (path / "labels").is_dir():
+        return "yolo", read_yolo_dataset(path)
+    what = "COCO (instances*.json), YOLO (labels/) or KITTI (label_2/)" if fmt == "auto" else fmt
+    raise InputError(f"{path}: not a {what} dataset")
 
 
 # --------------------------------------------------------------------------- depth and stereo samples
@@ -530,13 +498,16 @@ def read_detection_dataset(path: str | Path) -> tuple[str, list[DetectionSample]
 
 @dataclass
 class DepthSample:
-    """An image with metric depth GT (``gt()`` loads ``H x W`` metres, ``NaN`` = none)."""
+    """An image with metric depth GT (``gt()`` loads ``H x W`` metres, ``NaN`` = none).
+
+    ``group``: ``outdoor`` (KITTI), ``indoor`` (TUM, NYU) or ``indoor-stereo`` (Middlebury 2014)."""
 
     name: str
     image: Path
     loader: Any
     registered: bool = True
     note: str = ""
+    group: str = "other"
 
     def gt(self) -> np.ndarray:
         return self.loader()
@@ -562,9 +533,13 @@ class StereoSample:
         return None if self.mask_loader is None else self.mask_loader()
 
 
-def _mb_depth(disp_path: Path, geo: StereoGeometry) -> np.ndarray:
+def _mb_depth(disp_path: Path, geo: StereoGeometry, mask_path: Path | None = None) -> np.ndarray:
+    """Middlebury GT disparity -> metres ``f*B/(d + doffs)``, NaN outside the non-occluded mask (if given)."""
     d = read_pfm(disp_path)
-    return geo.focal_px * geo.baseline_m / (d + geo.doffs)
+    z = geo.focal_px * geo.baseline_m / (d + geo.doffs)
+    if mask_path is not None and mask_path.is_file():
+        z[_read_unchanged(mask_path, "mask") != 255] = np.nan
+    return z
 
 
 def _kitti_lidar_variant(folder: Path, stem: str, variant: str) -> Path:
@@ -596,17 +571,21 @@ def read_depth_dataset(path: str | Path, lidar: str = "filtered") -> list[DepthS
                 img = d / "image_2" / f"{stem}.png"
                 if not img.is_file():
                     raise InputError(f"{gt}: depth GT references missing image {img}")
-                out.append(DepthSample(f"{d.name}/{stem}", img, lambda g=gt: read_depth_png(g, 256.0)))
+                out.append(DepthSample(f"{d.name}/{stem}", img, lambda g=gt: read_depth_png(g, 256.0),
+                                       group="outdoor"))
         elif (d / "TUM_depth.png").is_file():
             out.append(DepthSample(f"{d.name}/TUM", d / "TUM_color.png",
-                                   lambda g=d / "TUM_depth.png": read_depth_png(g, 5000.0)))
+                                   lambda g=d / "TUM_depth.png": read_depth_png(g, 5000.0), group="indoor"))
         elif (d / "NYU_depth.pgm").is_file():
             out.append(DepthSample(f"{d.name}/NYU", d / "NYU_color.ppm",
                                    lambda g=d / "NYU_depth.pgm": read_nyu_depth(g),
-                                   registered=False, note="raw Kinect depth is not registered to the RGB image"))
+                                   registered=False, note="raw Kinect depth is not registered to the RGB image",
+                                   group="indoor"))
         elif (d / "disp0GT.pfm").is_file() and (d / "calib.txt").is_file():
-            geo = read_middlebury_calib(d / "calib.txt")
-            out.append(DepthSample(f"{d.name}", d / "im0.png", lambda g=d / "disp0GT.pfm", c=geo: _mb_depth(g, c)))
+            geo = stereo_geometry(d / "calib.txt")
+            out.append(DepthSample(f"{d.name}", d / "im0.png",
+                                   lambda g=d / "disp0GT.pfm", c=geo, m=d / "mask0nocc.png": _mb_depth(g, c, m),
+                                   note="non-occluded GT pixels", group="indoor-stereo"))
     for s in out:
         if not s.image.is_file():
             raise InputError(f"{s.name}: depth GT references missing image {s.image}")
@@ -626,7 +605,7 @@ def read_stereo_dataset(path: str | Path, lidar: str = "filtered") -> list[Stere
         if (d / "disp0GT.pfm").is_file():
             mask = d / "mask0nocc.png"
             out.append(StereoSample(d.name, d / "im0.png", d / "im1.png", lambda g=d / "disp0GT.pfm": read_pfm(g),
-                                    read_middlebury_calib(d / "calib.txt"),
+                                    stereo_geometry(d / "calib.txt"),
                                     (lambda m=mask: _read_unchanged(m, "mask") == 255) if mask.is_file() else None))
         elif (d / "disp2.png").is_file() and (d / "im2.png").is_file():
             out.append(StereoSample(d.name, d / "im2.png", d / "im6.png",
@@ -638,11 +617,11 @@ def read_stereo_dataset(path: str | Path, lidar: str = "filtered") -> list[Stere
                 out.append(StereoSample(f"{d.name}/{stem}", d / "image_2" / f"{stem}.png",
                                         d / "image_3" / f"{stem}.png",
                                         lambda g=gt: read_disparity_png(g, 256.0),
-                                        kitti_stereo_geometry(d / "calib" / f"{stem}.txt"),
+                                        stereo_geometry(d / "calib" / f"{stem}.txt"),
                                         note="GT from one LiDAR scan (sparse)"))
         elif list(d.glob("*-disparity.png")):
             calibs = sorted(d.glob("calib*.txt"))
-            geo = drivingstereo_geometry(calibs[0]) if calibs else None
+            geo = stereo_geometry(calibs[0]) if calibs else None
             for gt in sorted(d.glob("*-disparity.png")):
                 stem = gt.name[: -len("-disparity.png")]
                 out.append(StereoSample(stem, d / f"{stem}-left.jpg", d / f"{stem}-right.jpg",
