@@ -17,7 +17,7 @@ def test_presets_load(name):
 
 
 def test_preset_contents():
-    assert load_config(preset="desktop").detector.model == "clearway-yolov8n-int8-onnx"
+    assert load_config(preset="desktop").detector.model == "clearway-yolov8n-int8-tflite"
     assert load_config(preset="mcu").source.grayscale
     g = load_config(preset="glasses")
     assert g.depth.enabled and g.speech.enabled and g.detector.enabled
