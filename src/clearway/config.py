@@ -128,6 +128,13 @@ class StereoConfig(_Section):
     obstacle_min_height_m: float = Field(0.2, ge=0, description="lower points count as ground")
     obstacle_max_height_m: float = Field(2.5, gt=0, description="higher points (overhead) are ignored")
     obstacle_range_m: float = Field(20.0, gt=0, description="used when grid.max_range_m is not set")
+    drop_detection: bool = Field(True, description="warn of ground drops (descending steps) below the fitted ground")
+    drop_min_m: float = Field(0.15, gt=0, description="a pixel this far below the ground is a drop (a stair riser)")
+    drop_share: float = Field(0.10, gt=0, le=1, description="share of the valid corridor pixels that flags a drop")
+    drop_corridor_width: float = Field(0.4, gt=0, le=1, description="walking corridor: central share of the width")
+    drop_range_m: float = Field(10.0, gt=0, description="corridor pixels nearer than this are checked, metres")
+    drop_max_m: float = Field(1.0, gt=0, description="ground fits more than this off the remembered floor are failed")
+    drop_caution_m: float = Field(3.0, gt=0, description="a drop farther than this is a CAUTION, nearer a WARNING")
 
 
 class FusionConfig(_Section):

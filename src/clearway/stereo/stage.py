@@ -6,7 +6,9 @@
 * ``stereo_distance`` (``build_distance``): ``detections.distance_m`` (median disparity in the shrunken
   box; ``NaN`` = unknown) plus ``data["disparity_px"]``/``data["valid_px"]``; when nothing else did,
   ``result.depth`` (source ``"stereo"``) and ``result.obstacle_map`` (above-ground pixels nearer than
-  ``grid.max_range_m`` or ``stereo.obstacle_range_m``); ground line in ``extras["stereo_ground"]``.
+  ``grid.max_range_m`` or ``stereo.obstacle_range_m``); ground line in ``extras["stereo_ground"]``;
+  with ``stereo.drop_detection`` a ``HazardWarning(kind="ground_drop")`` in ``result.warnings`` when
+  :func:`clearway.stereo.dropoff.detect_drop` fires on a v-disparity ground fit (``extras["stereo_drop"]``).
 * ``collision`` (``build_collision``): ``result.warnings`` of kind ``"collision"``. Ego speed is
   ``extras["ego_speed_mps"]`` when a source provides it, else ``collision.speed_mps``.
 """
@@ -18,11 +20,12 @@ import numpy as np
 from ..config import Config
 from ..errors import CalibrationError, InputError
 from ..pipeline import timer
-from ..types import DepthMap, FrameResult
+from ..types import DepthMap, FrameResult, HazardWarning, WarningLevel
 from .calibration import StereoCalibration, load_calibration, rectified_calibration
 from .collision import CollisionMonitor
 from .disparity import StereoMatcher, require_valid
 from .distance import object_distances
+from .dropoff import FloorMemory, GroundDrop, detect_drop
 from .obstacles import fit_ground, ground_from_geometry, obstacle_map
 from .rectify import Rectifier, check_rectified
 
@@ -94,6 +97,7 @@ class DistanceStage:
 
     def __init__(self, config: Config):
         self.config = config
+        self.floor = FloorMemory(max_drop_m=config.stereo.drop_max_m)
 
     def __call__(self, result: FrameResult) -> None:
         disp = result.disparity
@@ -110,19 +114,49 @@ class DistanceStage:
         if result.depth is None:
             nearness = np.clip(np.where(disp.valid, disp.values, 0.0) / float(sc.num_disparities), 0.0, 1.0)
             result.depth = DepthMap(nearness=nearness, metric_m=disp.depth_m(), source="stereo")
-        if sc.obstacles and result.obstacle_map is None:
-            with timer(result, "stereo_distance.obstacles"):
-                ground = None
+        need_map = sc.obstacles and result.obstacle_map is None
+        ground = None
+        if need_map or sc.drop_detection:
+            with timer(result, "stereo_distance.ground"):
                 if sc.ground == "vdisparity":
                     ground = fit_ground(disp)
                 if ground is None and sc.ground != "none" and sc.camera_height_m:
                     # level camera, principal row assumed at the image centre
                     ground = ground_from_geometry(disp, sc.camera_height_m, (disp.values.shape[0] - 1) / 2)
+            result.extras["stereo_ground"] = None if ground is None else ground.to_dict()
+        if need_map:
+            with timer(result, "stereo_distance.obstacles"):
                 rng = self.config.grid.max_range_m or sc.obstacle_range_m
                 result.obstacle_map = obstacle_map(disp, rng, ground, sc.obstacle_min_height_m,
                                                    sc.obstacle_max_height_m)
-            result.extras["stereo_ground"] = None if ground is None else ground.to_dict()
+        if sc.drop_detection and ground is not None and ground.method == "vdisparity":
+            with timer(result, "stereo_distance.drop"):
+                drop = self._drop(disp, ground)
+            if drop is not None:
+                result.extras["stereo_drop"] = drop.to_dict()
+                if drop.hazard:
+                    far = drop.distance_m is not None and drop.distance_m > sc.drop_caution_m
+                    where = "" if drop.distance_m is None else f" at {drop.distance_m:.1f} m"
+                    result.warnings.append(HazardWarning(
+                        kind="ground_drop", level=WarningLevel.CAUTION if far else WarningLevel.WARNING,
+                        message=f"drop ahead{where}: {drop.reason}", distance_m=drop.distance_m))
         result.extras["stereo_coverage"] = round(disp.coverage, 4)
+
+    def _drop(self, disp, ground) -> GroundDrop | None:
+        """Both drop cues against the remembered floor; ``None`` when the fit is implausible (failed)."""
+        sc, floor = self.config.stereo, self.floor
+        if not floor.plausible(ground):
+            return None
+        floor.observe(ground)
+        drop = detect_drop(disp, ground, sc.drop_min_m, sc.drop_share, sc.drop_corridor_width, sc.drop_range_m,
+                           floor_height_m=floor.height_m or sc.camera_height_m, max_drop_m=sc.drop_max_m,
+                           ground_height_m=floor.recent_height_m)
+        if not (drop.hazard and drop.cue == "lower_ground"):
+            floor.update(ground)
+        return drop
+
+    def reset(self) -> None:
+        self.floor.reset()
 
 
 class CollisionStage:
