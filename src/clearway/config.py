@@ -133,6 +133,8 @@ class StereoConfig(_Section):
     drop_share: float = Field(0.10, gt=0, le=1, description="share of the valid corridor pixels that flags a drop")
     drop_corridor_width: float = Field(0.4, gt=0, le=1, description="walking corridor: central share of the width")
     drop_range_m: float = Field(10.0, gt=0, description="corridor pixels nearer than this are checked, metres")
+    drop_margin_px: float = Field(0.25, ge=0, description="a drop pixel stays below drop_min_m with its disparity "
+                                  "this much larger (robust to matching noise at any distance)")
     drop_max_m: float = Field(1.0, gt=0, description="ground fits more than this off the remembered floor are failed")
     drop_caution_m: float = Field(3.0, gt=0, description="a drop farther than this is a CAUTION, nearer a WARNING")
 

@@ -68,7 +68,8 @@ def corridor_mask(shape: tuple[int, int], ground: GroundLine, width_fraction: fl
 def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.15, min_share: float = 0.10,
                 width_fraction: float = 0.4, max_range_m: float = 10.0, min_pixels: int = 50,
                 edge_percentile: float = 95.0, floor_height_m: float | None = None,
-                max_drop_m: float = 1.0, ground_height_m: float | None = None) -> GroundDrop:
+                max_drop_m: float = 1.0, ground_height_m: float | None = None,
+                margin_px: float = 0.25) -> GroundDrop:
     """Detect a ground drop ahead: valid corridor pixels more than ``min_drop_m`` below the ground line.
 
     Two cues, in this order:
@@ -79,8 +80,11 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
        the visible ground is the lower level and the edge is nearer than the nearest visible ground:
        ``distance_m`` is the range of the walker's floor at the bottom image row (an upper bound).
     2. *Pixels below the ground line*: corridor pixels whose height above ``ground`` is below
-       ``-min_drop_m``; hazard when they are at least ``min_share`` of the valid corridor pixels and
-       at least ``min_pixels``. ``distance_m`` is the ground line's range at the nearest drop row.
+       ``-min_drop_m`` (with a disparity margin, see ``margin_px``); hazard when they are at least
+       ``min_share`` of the valid corridor pixels, at least ``min_pixels``, and their median depth
+       below the ground is at most ``max_drop_m`` (deeper means the line was fitted to something else
+       than the floor: a wall, textured objects).
+       ``distance_m`` is the ground line's range at the nearest drop row.
 
     Args:
         disparity: the frame's disparity (left image).
@@ -92,7 +96,10 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
         min_pixels: at least this many drop pixels (isolated mismatches are no drop).
         edge_percentile: the edge row is this percentile of the drop pixels' rows (robust "nearest row").
         floor_height_m: camera height above the walker's floor (``None`` = unknown: cue 2 only).
-        max_drop_m: a fitted ground more than this below the floor is taken for a failed fit.
+        max_drop_m: a drop deeper than this (either cue) is taken for a failed ground fit.
+        margin_px: cue 2 counts a pixel only if it is below ``-min_drop_m`` even with its disparity
+            ``margin_px`` larger (nearer, so higher): a floor pixel whose disparity is off by less
+            than the margin is never a drop pixel, whatever its distance or the image scale.
         ground_height_m: camera height above the visible ground for cue 1 (default
             ``ground.camera_height_m``; the stage passes a median of the last frames' fits).
     """
@@ -109,10 +116,12 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
                               f"(camera {seen:.2f} m above it, {floor_height_m:.2f} m above "
                               f"the floor), {where}", 0, None, float(lower), "lower_ground")
     hgt = height_above_ground(disparity, ground)
+    nearer = Disparity(disparity.values + np.float32(margin_px), disparity.valid, f, B, disparity.doffs)
+    hgt_safe = height_above_ground(nearer, ground) if margin_px else hgt
     z = disparity.depth_m()
     with np.errstate(invalid="ignore"):
         corridor = corridor_mask(hgt.shape, ground, width_fraction) & disparity.valid & (z < max_range_m)
-        drop = corridor & (hgt < -min_drop_m)
+        drop = corridor & (hgt_safe < -min_drop_m)
     n_valid, n_drop = int(corridor.sum()), int(drop.sum())
     share = n_drop / n_valid if n_valid else 0.0
     if n_drop == 0:
@@ -124,10 +133,12 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
     distance = float(f * B / d_ground) if d_ground > 0 else None
     nearest = float(np.nanmin(z[drop]))
     depth = float(-np.median(hgt[drop]))
-    hazard = share >= min_share and n_drop >= min_pixels
+    enough = share >= min_share and n_drop >= min_pixels
+    hazard = enough and depth <= max_drop_m
     where = f"edge at {distance:.1f} m" if distance is not None else "edge unknown"
     why = (f"{share:.0%} of the corridor ({n_drop} px) {depth:.2f} m below the ground, {where}"
-           + ("" if hazard else f" (below share {min_share:g} / {min_pixels} px)"))
+           + ("" if enough else f" (below share {min_share:g} / {min_pixels} px)")
+           + ("" if depth <= max_drop_m else f" (deeper than {max_drop_m:g} m: taken for a failed ground fit)"))
     return GroundDrop(hazard, float(share), distance, why, n_drop, nearest, depth, "below_ground")
 
 

@@ -150,7 +150,7 @@ class DistanceStage:
         floor.observe(ground)
         drop = detect_drop(disp, ground, sc.drop_min_m, sc.drop_share, sc.drop_corridor_width, sc.drop_range_m,
                            floor_height_m=floor.height_m or sc.camera_height_m, max_drop_m=sc.drop_max_m,
-                           ground_height_m=floor.recent_height_m)
+                           ground_height_m=floor.recent_height_m, margin_px=sc.drop_margin_px)
         if not (drop.hazard and drop.cue == "lower_ground"):
             floor.update(ground)
         return drop
