@@ -174,3 +174,29 @@ def test_stage_no_drop_on_kitti_000107():
         info = r.extras["stereo_drop"]
         assert not info["hazard"] and info["share"] < 0.02
         assert r.extras["stereo_ground"]["camera_height_m"] == pytest.approx(1.63, abs=0.1)
+
+
+def test_stage_holds_a_drop_over_a_failed_frame_then_forgets():
+    # the lowered floor fills most of the lower image, so the ground fit takes it (camera 1.5 m above
+    # it); the configured camera height (1 m) says the walker's floor is higher: cue "lower_ground"
+    over = {"enabled": True, "focal_px": F, "baseline_m": B, "camera_height_m": H_CAM}
+    dist = build_distance(load_config(overrides={"stereo": over}))
+    blank = np.zeros((*SHAPE, 3), np.uint8)
+    step, empty = disparity(step_scene(5.0)), Disparity(np.zeros(SHAPE, np.float32), np.zeros(SHAPE, bool), F, B)
+    seen = []
+    for t, d in ((0.0, step), (0.3, empty), (0.9, empty), (1.0, step)):
+        r = FrameResult(Frame(blank, timestamp=t))
+        r.disparity = d
+        dist(r)
+        seen.append([(w.level, w.message.split(": ")[1].split()[0]) for w in _drops(r)])
+    assert r.extras["stereo_drop"]["cue"] == "lower_ground"
+    assert r.extras["stereo_drop"]["depth_m"] == pytest.approx(0.5, abs=0.02)
+    # the edge is nearer than the bottom row's floor (4.2 m > drop_caution_m): CAUTION; a washed-out
+    # frame 0.3 s later: held; 0.9 s later: gone
+    assert seen[0] == [(WarningLevel.CAUTION, "the")] and seen[1] == [(WarningLevel.CAUTION, "held")]
+    assert seen[2] == [] and seen[3] == seen[0]
+    dist.reset()
+    r = FrameResult(Frame(blank, timestamp=1.1))
+    r.disparity = empty
+    dist(r)
+    assert not _drops(r)

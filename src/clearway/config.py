@@ -136,6 +136,7 @@ class StereoConfig(_Section):
     drop_margin_px: float = Field(0.25, ge=0, description="a drop pixel stays below drop_min_m with its disparity "
                                   "this much larger (robust to matching noise at any distance)")
     drop_max_m: float = Field(1.0, gt=0, description="ground fits more than this off the remembered floor are failed")
+    drop_hold_s: float = Field(0.5, ge=0, description="keep warning this long after the last frame that saw a drop")
     drop_caution_m: float = Field(3.0, gt=0, description="a drop farther than this is a CAUTION, nearer a WARNING")
 
 

@@ -27,8 +27,7 @@ class GroundDrop:
     Attributes:
         hazard: the corridor shows a drop (``share >= min_share`` and at least ``min_pixels`` pixels).
         share: drop pixels / valid corridor pixels (0 when the corridor has no valid pixel).
-        distance_m: distance of the edge: the ground line's range at the nearest image row that shows
-            the lowered floor (``None`` when there is no drop pixel).
+        distance_m: distance of the edge (the lip of the step; ``None`` when there is no drop pixel).
         reason: short human text (what was measured).
         pixels: number of drop pixels.
         nearest_m: camera depth of the nearest drop pixel (the lowered floor itself; farther than the edge).
@@ -83,8 +82,9 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
        ``-min_drop_m`` (with a disparity margin, see ``margin_px``); hazard when they are at least
        ``min_share`` of the valid corridor pixels, at least ``min_pixels``, and their median depth
        below the ground is at most ``max_drop_m`` (deeper means the line was fitted to something else
-       than the floor: a wall, textured objects).
-       ``distance_m`` is the ground line's range at the nearest drop row.
+       than the floor: a wall, textured objects). ``distance_m`` is the median depth of the floor
+       pixels on the 4 rows just below the nearest drop row (the lip); the ground line's range at
+       that row when too few are valid.
 
     Args:
         disparity: the frame's disparity (left image).
@@ -129,8 +129,14 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
         return GroundDrop(False, share, None, why)
     rows, _ = np.nonzero(drop)
     edge_row = float(np.percentile(rows, edge_percentile))
-    d_ground = ground.slope * (edge_row - ground.horizon_row)
-    distance = float(f * B / d_ground) if d_ground > 0 else None
+    # the lip: the floor seen on the rows just below the nearest drop row (measured, not the line model)
+    r0 = int(edge_row) + 1
+    near_side = corridor[r0:r0 + 4] & ~drop[r0:r0 + 4]
+    if near_side.sum() >= min(min_pixels, 10):
+        distance = float(np.median(z[r0:r0 + 4][near_side]))
+    else:
+        d_ground = ground.slope * (edge_row - ground.horizon_row)
+        distance = float(f * B / d_ground) if d_ground > 0 else None
     nearest = float(np.nanmin(z[drop]))
     depth = float(-np.median(hgt[drop]))
     enough = share >= min_share and n_drop >= min_pixels

@@ -8,12 +8,15 @@
   ``result.depth`` (source ``"stereo"``) and ``result.obstacle_map`` (above-ground pixels nearer than
   ``grid.max_range_m`` or ``stereo.obstacle_range_m``); ground line in ``extras["stereo_ground"]``;
   with ``stereo.drop_detection`` a ``HazardWarning(kind="ground_drop")`` in ``result.warnings`` when
-  :func:`clearway.stereo.dropoff.detect_drop` fires on a v-disparity ground fit (``extras["stereo_drop"]``).
+  :func:`clearway.stereo.dropoff.detect_drop` fires on a v-disparity ground fit (``extras["stereo_drop"]``),
+  held for ``stereo.drop_hold_s`` over frames that saw none.
 * ``collision`` (``build_collision``): ``result.warnings`` of kind ``"collision"``. Ego speed is
   ``extras["ego_speed_mps"]`` when a source provides it, else ``collision.speed_mps``.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -98,6 +101,7 @@ class DistanceStage:
     def __init__(self, config: Config):
         self.config = config
         self.floor = FloorMemory(max_drop_m=config.stereo.drop_max_m)
+        self._last: tuple[float, GroundDrop] | None = None  # (timestamp, drop) of the last hazard
 
     def __call__(self, result: FrameResult) -> None:
         disp = result.disparity
@@ -129,18 +133,32 @@ class DistanceStage:
                 rng = self.config.grid.max_range_m or sc.obstacle_range_m
                 result.obstacle_map = obstacle_map(disp, rng, ground, sc.obstacle_min_height_m,
                                                    sc.obstacle_max_height_m)
-        if sc.drop_detection and ground is not None and ground.method == "vdisparity":
+        if sc.drop_detection:
+            self._warn_drop(result, disp, ground)
+        result.extras["stereo_coverage"] = round(disp.coverage, 4)
+
+    def _warn_drop(self, result: FrameResult, disp, ground) -> None:
+        """Drop check on a v-disparity fit (a geometric ground says nothing about this frame's floor)."""
+        sc = self.config.stereo
+        drop = None
+        if ground is not None and ground.method == "vdisparity":
             with timer(result, "stereo_distance.drop"):
                 drop = self._drop(disp, ground)
-            if drop is not None:
-                result.extras["stereo_drop"] = drop.to_dict()
-                if drop.hazard:
-                    far = drop.distance_m is not None and drop.distance_m > sc.drop_caution_m
-                    where = "" if drop.distance_m is None else f" at {drop.distance_m:.1f} m"
-                    result.warnings.append(HazardWarning(
-                        kind="ground_drop", level=WarningLevel.CAUTION if far else WarningLevel.WARNING,
-                        message=f"drop ahead{where}: {drop.reason}", distance_m=drop.distance_m))
-        result.extras["stereo_coverage"] = round(disp.coverage, 4)
+        if drop is not None:
+            result.extras["stereo_drop"] = drop.to_dict()
+        now = float(result.frame.timestamp)
+        if drop is not None and drop.hazard:
+            self._last = (now, drop)
+        elif self._last is not None and 0 <= now - self._last[0] <= sc.drop_hold_s:
+            # a drop seen a moment ago does not vanish with one washed-out, shaken or failed frame
+            drop = dataclasses.replace(self._last[1], reason=f"held: {self._last[1].reason}")
+        if drop is None or not drop.hazard:
+            return
+        far = drop.distance_m is not None and drop.distance_m > sc.drop_caution_m
+        where = "" if drop.distance_m is None else f" at {drop.distance_m:.1f} m"
+        result.warnings.append(HazardWarning(
+            kind="ground_drop", level=WarningLevel.CAUTION if far else WarningLevel.WARNING,
+            message=f"drop ahead{where}: {drop.reason}", distance_m=drop.distance_m))
 
     def _drop(self, disp, ground) -> GroundDrop | None:
         """Both drop cues against the remembered floor; ``None`` when the fit is implausible (failed)."""
@@ -157,6 +175,7 @@ class DistanceStage:
 
     def reset(self) -> None:
         self.floor.reset()
+        self._last = None
 
 
 class CollisionStage:
