@@ -94,7 +94,13 @@ def test_ground_lower_than_the_remembered_floor():
     assert not detect_drop(d, seen).hazard  # on its own the frame is a flat floor
     r = detect_drop(d, seen, floor_height_m=1.0)
     assert r.hazard and r.cue == "lower_ground" and r.depth_m == pytest.approx(0.6)
-    assert r.distance_m == pytest.approx(F * H_CAM / (SHAPE[0] - 1 - CY), rel=0.01)  # floor at the bottom row
+    # no lip in view: about the walker's floor range at the bottom rows; every corridor pixel is lower
+    assert r.distance_m == pytest.approx(F * H_CAM / (SHAPE[0] - 1 - CY), rel=0.05) and r.share > 0.95
+    # the lip in view (the walker's floor up to 4.5 m, then 0.6 m down): its distance is measured
+    lip = step_scene(4.5, 0.6)
+    lip_fit = GroundLine(B / 1.6, CY, 1.6)  # the fit took the lowered floor
+    r = detect_drop(disparity(lip), lip_fit, floor_height_m=1.0, max_range_m=20.0)
+    assert r.hazard and r.cue == "lower_ground" and r.distance_m == pytest.approx(4.5, rel=0.05)
     assert not detect_drop(d, seen, floor_height_m=1.5).hazard  # 0.1 m: within the fit noise
     assert not detect_drop(d, seen, floor_height_m=0.4).hazard  # 1.2 m > max_drop_m: a failed fit
 

@@ -76,8 +76,9 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
     1. *The ground is lower than the walker's floor* (only with ``floor_height_m``, the camera height
        above the floor the walker stands on, remembered from earlier frames): when the fitted camera
        height exceeds it by more than ``min_drop_m`` (and at most ``max_drop_m``; more is a failed fit),
-       the visible ground is the lower level and the edge is nearer than the nearest visible ground:
-       ``distance_m`` is the range of the walker's floor at the bottom image row (an upper bound).
+       the fit took the lower level: the pixels below the walker's floor line (same horizon) give
+       the share and the lip as in cue 2; with none, ``distance_m`` is the range of the walker's
+       floor at the bottom image row (the lip is out of view, nearer than that).
     2. *Pixels below the ground line*: corridor pixels whose height above ``ground`` is below
        ``-min_drop_m`` (with a disparity margin, see ``margin_px``); hazard when they are at least
        ``min_share`` of the valid corridor pixels, at least ``min_pixels``, and their median depth
@@ -108,13 +109,19 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
         seen = ground.camera_height_m if ground_height_m is None else ground_height_m
         lower = seen - floor_height_m
         if min_drop_m < lower <= max_drop_m:
+            # the walker's floor: same horizon (parallel planes), the remembered height; the lip is
+            # where the pixels below it end (cue 2 against that line), else below the bottom row
+            floor = GroundLine(B / floor_height_m, ground.horizon_row, floor_height_m, 1.0, "floor")
+            sub = detect_drop(disparity, floor, min_drop_m, 0.0, width_fraction, max_range_m, 1, edge_percentile,
+                              max_drop_m=np.inf, margin_px=margin_px)
             h = disparity.values.shape[0]
-            d_floor = (B / floor_height_m) * (h - 1 - ground.horizon_row)
-            distance = float(f * B / d_floor) if d_floor > 0 else None
-            where = f"edge nearer than {distance:.1f} m" if distance is not None else "edge unknown"
-            return GroundDrop(True, 1.0, distance, f"the ground ahead is {lower:.2f} m below the floor "
+            d_floor = floor.slope * (h - 1 - ground.horizon_row)
+            bottom = float(f * B / d_floor) if d_floor > 0 else None
+            distance = sub.distance_m if sub.distance_m is not None else bottom
+            where = "edge unknown" if distance is None else f"edge at {distance:.1f} m"
+            return GroundDrop(True, sub.share, distance, f"the ground ahead is {lower:.2f} m below the floor "
                               f"(camera {seen:.2f} m above it, {floor_height_m:.2f} m above "
-                              f"the floor), {where}", 0, None, float(lower), "lower_ground")
+                              f"the floor), {where}", sub.pixels, sub.nearest_m, float(lower), "lower_ground")
     hgt = height_above_ground(disparity, ground)
     nearer = Disparity(disparity.values + np.float32(margin_px), disparity.valid, f, B, disparity.doffs)
     hgt_safe = height_above_ground(nearer, ground) if margin_px else hgt
