@@ -53,11 +53,15 @@ class GroundDrop:
                 "cue": self.cue, "reason": self.reason}
 
 
+def _columns(width: int, width_fraction: float) -> tuple[int, int]:
+    c0 = round(width * (1 - width_fraction) / 2)
+    return c0, max(c0 + 1, round(width * (1 + width_fraction) / 2))
+
+
 def corridor_mask(shape: tuple[int, int], ground: GroundLine, width_fraction: float = 0.4) -> np.ndarray:
     """``H x W`` bool: the central ``width_fraction`` of the columns, rows strictly below the horizon."""
     h, w = shape
-    c0 = round(w * (1 - width_fraction) / 2)
-    c1 = max(c0 + 1, round(w * (1 + width_fraction) / 2))
+    c0, c1 = _columns(w, width_fraction)
     r0 = int(np.clip(np.floor(ground.horizon_row) + 1, 0, h))
     mask = np.zeros((h, w), bool)
     mask[r0:, c0:c1] = True
@@ -122,12 +126,16 @@ def detect_drop(disparity: Disparity, ground: GroundLine, min_drop_m: float = 0.
             return GroundDrop(True, sub.share, distance, f"the ground ahead is {lower:.2f} m below the floor "
                               f"(camera {seen:.2f} m above it, {floor_height_m:.2f} m above "
                               f"the floor), {where}", sub.pixels, sub.nearest_m, float(lower), "lower_ground")
-    hgt = height_above_ground(disparity, ground)
-    nearer = Disparity(disparity.values + np.float32(margin_px), disparity.valid, f, B, disparity.doffs)
+    c0, c1 = _columns(disparity.values.shape[1], width_fraction)  # heights depend on rows only: crop
+    cols = slice(c0, c1)
+    crop = Disparity(disparity.values[:, cols], disparity.valid[:, cols], f, B, disparity.doffs)
+    hgt = height_above_ground(crop, ground)
+    nearer = Disparity(crop.values + np.float32(margin_px), crop.valid, f, B, crop.doffs)
     hgt_safe = height_above_ground(nearer, ground) if margin_px else hgt
-    z = disparity.depth_m()
+    z = crop.depth_m()
     with np.errstate(invalid="ignore"):
-        corridor = corridor_mask(hgt.shape, ground, width_fraction) & disparity.valid & (z < max_range_m)
+        corridor = corridor_mask(disparity.values.shape, ground, width_fraction)[:, cols] & crop.valid & \
+            (z < max_range_m)
         drop = corridor & (hgt_safe < -min_drop_m)
     n_valid, n_drop = int(corridor.sum()), int(drop.sum())
     share = n_drop / n_valid if n_valid else 0.0
