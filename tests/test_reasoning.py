@@ -426,3 +426,12 @@ def test_collision_zones_config_widens_the_ego_path():
     wide = ReasoningConfig(collision_zones=["left", "center", "right"])
     d = decide(left_car, warnings=warn, config=wide)
     assert d.action is Action.STOP and d.rule == "collision_warning"
+
+
+def test_far_ground_drop_cautions_near_drop_stops():
+    far = [HazardWarning("ground_drop", "caution", "drop 4.2 m ahead", distance_m=4.2)]
+    d = decide(None, warnings=far)
+    assert d.action is Action.CAUTION and d.rule == "drop_caution" and "Drop ahead, 4 metres" in d.message
+    near = [HazardWarning("ground_drop", "warning", "drop 1.5 m ahead", distance_m=1.5)]
+    d = decide(None, warnings=near)
+    assert d.action is Action.STOP and d.rule == "ground_hazard" and d.severity is Severity.CRITICAL

@@ -9,7 +9,7 @@ the reasons of lower rules that also fired are kept as ``"also: ..."``):
  #    rule                   when                                         action         severity
 ====  =====================  ===========================================  =============  ===========
  1    ground_hazard          ground check hazard / warning kind            STOP           CRITICAL
-                             ``ground_drop``
+                             ``ground_drop`` at level WARNING
  2    collision_warning      a warning at level WARNING about an object     STOP           CRITICAL
                              in the ego path (``collision_zones``, default
                              Center) or about no particular object
@@ -22,7 +22,9 @@ the reasons of lower rules that also fired are kept as ``"also: ..."``):
  6    proposal:<key>         a proposal TURN_LEFT / TURN_RIGHT             that turn      WARNING
  7    center_unknown         Center objects of unknown distance            CAUTION        ADVISORY
                              (``unknown_policy = "caution"``)
- 8    collision_caution      a warning at level CAUTION, or a WARNING      CAUTION        ADVISORY
+ 8    drop_caution           a ``ground_drop`` warning at level CAUTION    CAUTION        ADVISORY
+                             (a drop still some metres away)
+      collision_caution      a warning at level CAUTION, or a WARNING      CAUTION        ADVISORY
                              about an object outside the ego path
  9    side_obstacle          Near objects on one side only                 SLIGHT away    ADVISORY
       side_obstacles         Near objects on both sides                    CAUTION        ADVISORY
@@ -138,7 +140,8 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         return say.fallback if i is None or not 0 <= i < len(objects) else say.noun(objects.class_name[i])
 
     # 1. ground hazard
-    drops = [w for w in warnings if w.kind == "ground_drop" and w.level is not WarningLevel.SAFE]
+    drops = [w for w in warnings if w.kind == "ground_drop" and w.level is WarningLevel.WARNING]
+    far_drops = [w for w in warnings if w.kind == "ground_drop" and w.level is WarningLevel.CAUTION]
     if (ground is not None and ground.hazard) or drops:
         why = [f"ground_hazard[{ground.method}]: {ground.reason}"] if ground is not None and ground.hazard else []
         why += [f"warning ground_drop: {w.message or w.level.value}" for w in drops]
@@ -228,6 +231,14 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         fired.append(Decision(Action.CAUTION, say.say("unknown_distance", obj=say.noun(objects.class_name[top])),
                               tuple(f"center_unknown: {describe(i)}" for i in unknown_center),
                               Severity.ADVISORY, "center_unknown"))
+
+    # 8. a drop some metres ahead: go on slowly (it becomes rule 1 when it is near)
+    if far_drops:
+        w = far_drops[0]
+        msg = (say.say("drop_caution", metres=metres(w.distance_m)) if w.distance_m is not None
+               and np.isfinite(w.distance_m) else say.say("caution"))
+        fired.append(Decision(Action.CAUTION, msg, tuple(f"warning ground_drop: {x.message or x.level.value}"
+                                                         for x in far_drops), Severity.ADVISORY, "drop_caution"))
 
     # 8. collision caution
     soft = sorted((w for w in collisions if w.level is WarningLevel.CAUTION
