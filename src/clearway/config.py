@@ -137,7 +137,8 @@ class StereoConfig(_Section):
                                   "this much larger (robust to matching noise at any distance)")
     drop_max_m: float = Field(1.0, gt=0, description="ground fits more than this off the remembered floor are failed")
     drop_hold_s: float = Field(0.5, ge=0, description="keep warning this long after the last frame that saw a drop")
-    drop_caution_m: float = Field(3.0, gt=0, description="a drop farther than this is a CAUTION, nearer a WARNING")
+    drop_caution_m: float = Field(
+        4.0, gt=0, description="a drop nearer than this is a WARNING (stop; ~3 s at walking pace), farther a CAUTION")
 
 
 class FusionConfig(_Section):
