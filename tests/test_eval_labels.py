@@ -172,3 +172,10 @@ def test_empty_and_missing_datasets(tmp_path):
     with pytest.raises(InputError, match="not a PFM"):
         (tmp_path / "x.pfm").write_bytes(b"P6\n1 1\n")
         L.read_pfm(tmp_path / "x.pfm")
+
+
+def test_navigation_labels_that_are_not_text(tmp_path):
+    video = tmp_path / "walk.mp4"
+    video.write_bytes(b"\x00\x00\x00\x18ftypmp42\xe5\xff\x00binary")
+    with pytest.raises(InputError, match="not a text file of JSON lines"):
+        L.read_navigation_labels(video)

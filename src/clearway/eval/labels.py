@@ -109,25 +109,29 @@ def read_navigation_labels(path: str | Path, check_images: bool = True) -> list[
     labels: list[NavLabel] = []
     seen: dict[int, int] = {}
     shape = None
-    with path.open(encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, 1):
-            text = line.strip()
-            if not text or text.startswith("#"):
-                continue
-            where = f"{path}:{lineno}"
-            try:
-                obj = json.loads(text)
-            except json.JSONDecodeError as exc:
-                raise InputError(f"{where}: not valid JSON ({exc.msg} at column {exc.colno})") from None
-            lab = _nav_label(obj, where, path.parent, check_images)
-            if lab.frame in seen:
-                raise InputError(f"{where}: frame {lab.frame} already labelled on line {seen[lab.frame]}")
-            seen[lab.frame] = lineno
-            if lab.grid is not None:
-                if shape is not None and lab.grid.shape != shape:
-                    raise InputError(f"{where}: grid is {lab.grid.shape}, earlier grids are {shape}")
-                shape = lab.grid.shape
-            labels.append(lab)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file of JSON lines (is it a video? pass labels, and the video "
+                         "with --source)") from None
+    for lineno, line in enumerate(lines, 1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        where = f"{path}:{lineno}"
+        try:
+            obj = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{where}: not valid JSON ({exc.msg} at column {exc.colno})") from None
+        lab = _nav_label(obj, where, path.parent, check_images)
+        if lab.frame in seen:
+            raise InputError(f"{where}: frame {lab.frame} already labelled on line {seen[lab.frame]}")
+        seen[lab.frame] = lineno
+        if lab.grid is not None:
+            if shape is not None and lab.grid.shape != shape:
+                raise InputError(f"{where}: grid is {lab.grid.shape}, earlier grids are {shape}")
+            shape = lab.grid.shape
+        labels.append(lab)
     if not labels:
         raise InputError(f"{path}: no labels (the dataset is empty)")
     return sorted(labels, key=lambda lab: lab.frame)
