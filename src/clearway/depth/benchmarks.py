@@ -12,8 +12,7 @@ Rows (all on one 640x480 frame, medians over many runs after warm-up, same proce
   ``ratio > 1`` means the frame takes less than that sum.
 
 Models come from ``clearway.models`` when present, else ``$CLEARWAY_FIXTURES/models`` (default
-``../shared/models``). The detector is ``clearway.detect.load_detector``;
-otherwise a minimal private YOLOv8 TFLite decoder below stands in (to be replaced after merge).
+``../shared/models``). The detector is ``clearway.detect.load_detector``.
 """
 
 from __future__ import annotations
