@@ -303,3 +303,49 @@ def test_target_width_none_keeps_size(value):
     from clearway.config import load_config
 
     assert load_config(overrides=[f"source.target_width={value}"]).source.target_width is None
+
+
+class _CountingReader:
+    """A file-like reader of ``n`` numbered frames that records which thread decoded each."""
+
+    def __init__(self, n: int, fail_at: int | None = None):
+        self.n, self.fail_at, self.i, self.threads = n, fail_at, 0, []
+
+    def read(self):
+        self.threads.append(threading.get_ident())
+        if self.fail_at is not None and self.i == self.fail_at:
+            from clearway.errors import SourceError
+
+            raise SourceError("disk read error")
+        if self.i >= self.n:
+            return False, None
+        img = np.full((8, 8, 3), self.i % 256, np.uint8)
+        self.i += 1
+        return True, img
+
+    def release(self):
+        pass
+
+
+@pytest.mark.parametrize("prefetch", [0, 4])
+def test_file_prefetch_keeps_order_and_decodes_off_thread(prefetch):
+    reader = _CountingReader(40)
+    src = Source(lambda: reader, name="fake", target_width=None, frame_count=40, prefetch=prefetch)
+    frames = list(src.frames())
+    src.close()
+    assert [f.index for f in frames] == list(range(40))  # in order, nothing dropped
+    assert [int(f.image[0, 0, 0]) for f in frames] == list(range(40))
+    off_thread = any(t != threading.get_ident() for t in reader.threads)
+    assert off_thread == (prefetch > 0)
+
+
+def test_file_prefetch_forwards_reader_errors():
+    from clearway.errors import SourceError
+
+    src = Source(lambda: _CountingReader(40, fail_at=5), name="fake", target_width=None, frame_count=40)
+    got = []
+    with pytest.raises(SourceError, match="disk read error"):
+        for f in src.frames():
+            got.append(f.index)
+    src.close()
+    assert got == [0, 1, 2, 3, 4]

@@ -40,6 +40,7 @@ class SourceConfig(_Section):
     stereo_layout: Literal["none", "pair", "side_by_side"] = "none"
     reopen: bool = Field(True, description="reopen a live source that fails, with backoff")
     reopen_max_backoff_s: float = Field(5.0, gt=0)
+    prefetch: int = Field(4, ge=0, le=64, description="file sources: frames decoded ahead on a reader thread")
 
     @field_validator("target_width", mode="before")
     @classmethod

@@ -8,11 +8,18 @@ On the shared walk video (854x480, resized to 640 wide) this measures, per frame
   640x640 (the desktop preset's detector), measured in the same run. ``ratio`` is
   ``process_ref / (read+write)``: above 10 means the overhead is under 10 %.
 
+And the same question end to end: ``io.run.pipeline`` is the per-frame time of the ``desktop``
+preset's pipeline on frames decoded beforehand, ``io.run.with_io`` the per-frame time of the full
+run loop (``clearway.io.run``: the prefetching file source, the pipeline, MP4 + JSONL outputs) on
+the same video; the difference is what reading and writing really add once decoding runs on its
+own thread (target: under 10 % of ``io.run.pipeline``).
+
 Run: ``python -c "from clearway.io import benchmarks as b; [print(r) for r in b.run()]"``.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 from pathlib import Path
@@ -89,6 +96,47 @@ def _result(frame: Any) -> Any:
                        decision=Decision(Action.STOP, "Stop. Person ahead."), timings={"detector": 60.0})
 
 
+def _run_loop_rows(video: Path, n: int) -> list[BenchRow]:
+    """``io.run.pipeline`` (pre-decoded frames) vs ``io.run.with_io`` (the real run loop), per frame."""
+    import time
+
+    from ..config import load_config, with_overrides
+    from ..errors import ClearwayError
+    from ..pipeline import Pipeline
+    from .runner import run as run_loop
+    from .sources import open_source
+
+    os.environ.setdefault("CLEARWAY_MODEL_PATH", str(_fixtures() / "models"))
+    try:
+        cfg = load_config(preset="desktop", overrides={"pipeline": {"stale_after_s": 30.0}})
+        pipe = Pipeline.from_config(cfg)
+    except ClearwayError as exc:
+        return [BenchRow("io.run.with_io", Stats.of([]), note=f"skipped: {exc}")]
+    src = open_source(video, cfg.source.model_copy(update={"prefetch": 0}))
+    frames = [f for _, f in zip(range(n + 5), src.frames())]
+    src.close()
+    plain = []
+    with pipe:
+        for i, f in enumerate(frames):
+            t0 = time.perf_counter()
+            pipe.process(f)
+            if i >= 5:
+                plain.append((time.perf_counter() - t0) * 1e3)
+    with tempfile.TemporaryDirectory() as tmp:
+        out_cfg = with_overrides(cfg, {"output": {"video": f"{tmp}/run.mp4", "jsonl": f"{tmp}/run.jsonl"}})
+        stamps: list[float] = []
+        run_loop(video, out_cfg, max_frames=n + 5, on_result=lambda r: stamps.append(time.perf_counter()))
+    loop = [(b - a) * 1e3 for a, b in itertools.pairwise(stamps[5:])]
+    a, b = Stats.of(plain), Stats.of(loop)
+    added = 100 * (b.median - a.median) / a.median
+    return [
+        BenchRow("io.run.pipeline", a, note="desktop preset on pre-decoded frames (no source, no outputs)"),
+        BenchRow("io.run.with_io", b, baseline="io.run.pipeline", ratio=a.median / b.median,
+                 target_ms=1.1 * a.median,
+                 note=f"full run loop with prefetching reader + MP4 + JSONL: {added:+.1f}% per frame (target < 10%)"),
+    ]
+
+
 def run(quick: bool = False) -> list[BenchRow]:
     """Rows ``io.read``, ``io.write``, ``io.process_ref`` and ``io.read+write`` (vs ``io.process_ref``)."""
     from ..config import SourceConfig
@@ -114,7 +162,7 @@ def run(quick: bool = False) -> list[BenchRow]:
             frames.close()
     target = 0.1 * ref.median
     pct = 100 * both.median / ref.median
-    return [
+    return [*_run_loop_rows(video, 20 if quick else 80),
         BenchRow("io.read", read, note="decode 854x480 H.264 + bicubic resize to 640x360"),
         BenchRow("io.write", write, note="annotate + mp4v write + JSONL line, 640x360"),
         BenchRow("io.process_ref", ref, note="YOLOv8n int8 ONNX, 640x640, onnxruntime 2 threads"),

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import glob as _glob
 import os
+import queue
 import re
 import socket
 import threading
@@ -262,6 +263,13 @@ def reader_factory(spec: SourceSpec, open_timeout_s: float = 5.0) -> Callable[[]
 # --------------------------------------------------------------------------- Source
 
 
+@dataclass
+class _Failure:
+    """An exception raised on the prefetch thread, re-raised in the consumer."""
+
+    exc: BaseException
+
+
 class Source:
     """A frame source; use :func:`open_source` to make one.
 
@@ -273,13 +281,14 @@ class Source:
         reopen, max_backoff_s: reopen a failing live source, waiting 0.05 s doubling up to ``max_backoff_s``
             (the doubling carries over reopens until the source has run for 5 s).
         fps: media frame rate for file timestamps (read from the file when known).
+        prefetch: frames a file source decodes ahead on its reader thread (0 = in the caller's thread).
         on_event: called with a dict for a gap or a reopen (from the reader thread).
     """
 
     def __init__(self, open_reader: Callable[[], Reader], *, live: bool = False, name: str = "",
                  target_width: int | None = 640, skip: int = 1, grayscale: bool = False,
                  stereo_layout: str = "none", reopen: bool = True, max_backoff_s: float = 5.0,
-                 fps: float | None = None, frame_count: int | None = None,
+                 fps: float | None = None, frame_count: int | None = None, prefetch: int = 4,
                  on_event: Callable[[dict[str, Any]], None] | None = None):
         self._open_reader = open_reader
         self.live = live
@@ -291,6 +300,7 @@ class Source:
         self.reopen = reopen
         self.max_backoff_s = max_backoff_s
         self.on_event = on_event
+        self.prefetch = max(0, int(prefetch))
         self.stats = SourceStats()
         self._closed = threading.Event()
         self._reader: Reader | None = open_reader()  # raises SourceError before any processing
@@ -347,8 +357,55 @@ class Source:
         return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name)
 
     def frames(self) -> Iterator[Frame]:
-        """Yield frames until the source ends or :meth:`close` is called."""
-        return self._live_frames() if self.live else self._file_frames()
+        """Yield frames until the source ends or :meth:`close` is called.
+
+        Files are decoded on a reader thread up to ``prefetch`` frames ahead (in order, nothing
+        dropped), so decoding overlaps with processing; ``prefetch = 0`` reads in the caller's thread.
+        """
+        if self.live:
+            return self._live_frames()
+        return self._prefetched(self._file_frames()) if self.prefetch > 0 else self._file_frames()
+
+    def _prefetched(self, frames: Iterator[Frame]) -> Iterator[Frame]:
+        items: queue.Queue = queue.Queue(maxsize=self.prefetch)
+        stop = threading.Event()
+        end = object()
+
+        def put(item: Any) -> bool:
+            while not (stop.is_set() or self._closed.is_set()):
+                try:
+                    items.put(item, timeout=0.05)
+                    return True
+                except queue.Full:
+                    continue
+            return False
+
+        def produce() -> None:
+            try:
+                for frame in frames:
+                    if not put(frame):
+                        return
+                put(end)
+            except BaseException as exc:  # handed to the consumer, raised there
+                put(_Failure(exc))
+
+        self._thread = threading.Thread(target=produce, name=f"clearway-prefetch-{self.name}", daemon=True)
+        self._thread.start()
+        try:
+            while True:
+                try:
+                    item = items.get(timeout=0.1)
+                except queue.Empty:
+                    if not self._thread.is_alive() and items.empty():
+                        return
+                    continue
+                if item is end:
+                    return
+                if isinstance(item, _Failure):
+                    raise item.exc
+                yield item
+        finally:
+            stop.set()
 
     def _file_frames(self) -> Iterator[Frame]:
         index = 0
@@ -540,7 +597,7 @@ def open_source(spec: str | int | os.PathLike[str], config: Any = None, *, right
         open_reader, name, live = reader_factory(left), left.name, left.live
     source = Source(open_reader, live=live, name=name, target_width=cfg.target_width, skip=cfg.skip,
                     grayscale=cfg.grayscale, stereo_layout=layout, reopen=cfg.reopen,
-                    max_backoff_s=cfg.reopen_max_backoff_s, on_event=on_event)
+                    max_backoff_s=cfg.reopen_max_backoff_s, prefetch=cfg.prefetch, on_event=on_event)
     if not live:
         _probe_first_frame(source, open_reader)
     if isinstance(source._reader, PairReader):
