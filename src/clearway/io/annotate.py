@@ -94,7 +94,7 @@ def _detections_into(out: np.ndarray, detections: Detections | None, warnings: A
     for i, colour in enumerate(box_colours(detections, list(warnings))):
         x1, y1, x2, y2 = (round(float(v)) for v in detections.xyxy[i])
         cv2.rectangle(out, (x1, y1), (x2, y2), colour, 2)
-        _text(out, box_label(detections, i), (x1 + 2, max(12, y1 - 4)), colour, 0.45)
+        _text(out, box_label(detections, i), (x1 + 2, max(15, y1 - 4)), colour, 0.45)  # keep it in the frame
     return out
 
 
