@@ -182,8 +182,34 @@ def test_outputs_stage_writes_all(tmp_path):
     stage.close()  # idempotent
     lines = [json.loads(x) for x in (tmp_path / "o.jsonl").read_text().splitlines()]
     assert [r["kind"] for r in lines] == ["frame", "frame", "frame", "summary"]
-    assert {"outputs.annotate", "outputs.video"} <= set(lines[0]["timings_ms"])  # the JSONL write is timed after
+    assert "outputs.video" in lines[0]["timings_ms"]  # the hand-over to the video thread; JSONL is timed after
     assert int(cv2.VideoCapture(str(tmp_path / "o.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+
+
+def test_video_thread_keeps_order_and_reports_errors(tmp_path):
+    from clearway.io.outputs import JsonlSink, OutputsStage, VideoSink
+
+    class Broken(VideoSink):
+        def write(self, image):
+            if self.frames == 1:
+                self.frames += 1
+                raise RuntimeError("disk full")
+            super().write(image)
+
+    stage = OutputsStage(video=Broken(tmp_path / "b.mp4", fps=10), jsonl=JsonlSink(tmp_path / "b.jsonl"))
+    results = []
+    for i in range(6):
+        r = rich_result(i)
+        stage(r)
+        results.append(r)
+    stage.close()
+    lines = [json.loads(x) for x in (tmp_path / "b.jsonl").read_text().splitlines()]
+    reported = [e for r in results for e in r.errors] + [e for ln in lines if ln["kind"] == "output_error"
+                                                          for e in ln["errors"]]
+    texts = [getattr(e, "message", e) for e in reported]
+    assert any("frame 1" in t and "disk full" in t for t in texts), texts
+    assert [ln["frame"] for ln in lines if ln["kind"] == "frame"] == list(range(6))  # every record written
+    assert int(cv2.VideoCapture(str(tmp_path / "b.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) == 5
 
 
 # --------------------------------------------------------------------------- drawing

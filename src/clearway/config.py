@@ -263,6 +263,7 @@ class OutputConfig(_Section):
     video: str | None = None
     jsonl: str | None = None
     udp: str | None = Field(None, description="host:port for the packed grid message")
+    video_thread: bool = Field(True, description="draw and encode the video on its own thread (frame order kept)")
     serial: str | None = Field(None, description="serial device for the packed grid message")
     baudrate: int = 115200
     show: bool = False

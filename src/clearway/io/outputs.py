@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import socket
 import sys
 import threading
@@ -148,6 +149,48 @@ class VideoSink:
             self._writer = None
 
 
+class VideoWorker:
+    """Annotates and encodes the video on its own thread, in frame order.
+
+    The queue is bounded and :meth:`submit` blocks when it is full, so no frame is ever dropped
+    from the video; the frame loop only pays for the hand-over. An error while drawing or
+    encoding a frame is reported (naming that frame) on the next frame's record and at close.
+    """
+
+    def __init__(self, video: VideoSink, inset: str = "auto", depth: int = 8):
+        self.video, self.inset = video, inset
+        self._queue: queue.Queue = queue.Queue(maxsize=depth)
+        self._errors: list[str] = []
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._loop, name="clearway-video", daemon=True)
+        self._thread.start()
+
+    def submit(self, result: FrameResult, fps: float | None) -> None:
+        self._queue.put((result, fps))
+
+    def take_errors(self) -> list[str]:
+        with self._lock:
+            errors, self._errors = self._errors, []
+        return errors
+
+    def _loop(self) -> None:
+        from .annotate import annotate
+
+        while (item := self._queue.get()) is not None:
+            result, fps = item
+            try:
+                self.video.write(annotate(result, fps, self.inset))
+            except Exception as exc:  # reported on the next frame; the loop goes on
+                with self._lock:
+                    self._errors.append(f"video (frame {result.frame.index}): {type(exc).__name__}: {exc}")
+
+    def close(self) -> None:
+        """Write what is queued, then finalise the file."""
+        self._queue.put(None)
+        self._thread.join()
+        self.video.close()
+
+
 class UdpSink:
     """Send each frame's packed grid message (``clearway.grid.wire.encode_message``) as one datagram."""
 
@@ -246,8 +289,11 @@ class OutputsStage:
 
     def __init__(self, *, video: VideoSink | None = None, jsonl: JsonlSink | None = None,
                  link: UdpSink | None = None, window: WindowSink | None = None, inset: str = "auto",
-                 grid_shape: tuple[int, int] = (6, 8)):
+                 grid_shape: tuple[int, int] = (6, 8), video_thread: bool = True):
         self.video, self.jsonl, self.link, self.window = video, jsonl, link, window
+        # the video is drawn and encoded off the frame loop unless a live window needs the same image
+        self._video_worker = (VideoWorker(video, inset) if video is not None and video_thread
+                              and (window is None or not window.enabled) else None)
         self.inset = inset
         self.grid_shape = grid_shape
         self.metadata: dict[str, Any] = {"run_id": f"{int(time.time() * 1e3):x}-{os.getpid()}", "source": ""}
@@ -285,7 +331,11 @@ class OutputsStage:
             self._tick()
             self.frames += 1
             errors: list[str] = []
-            if self.video is not None or (self.window is not None and self.window.enabled):
+            if self._video_worker is not None:
+                with timer(result, "outputs.video"):
+                    self._video_worker.submit(result, self.fps)
+                errors.extend(self._video_worker.take_errors())
+            elif self.video is not None or (self.window is not None and self.window.enabled):
                 from .annotate import annotate
 
                 try:
@@ -335,6 +385,12 @@ class OutputsStage:
     def close(self) -> None:
         """Finalise the video and close the log, link and window (idempotent)."""
         with self._lock:
+            if self._video_worker is not None:
+                worker, self._video_worker, self.video = self._video_worker, None, None
+                worker.close()
+                leftover = worker.take_errors()
+                if leftover and self.jsonl is not None:
+                    self.jsonl.write({**self._base("output_error"), "errors": leftover})
             for sink in (self.video, self.jsonl, self.link, self.window):
                 if sink is not None:
                     try:
@@ -387,6 +443,7 @@ def build(config: Any) -> OutputsStage | None:
                 s.close()
         raise
     return OutputsStage(video=video, jsonl=jsonl, link=link, window=window, inset=out.inset,
+                        video_thread=out.video_thread,
                         grid_shape=(config.grid.rows, config.grid.cols))
 
 
