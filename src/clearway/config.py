@@ -329,11 +329,12 @@ def _format_error(exc: ValidationError) -> str:
     return "invalid config: " + "; ".join(lines)
 
 
-def _deep_merge(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+def deep_merge(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``base`` with nested ``update`` merged in (later values win, tables merge)."""
     out = dict(base)
     for k, v in update.items():
         if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = _deep_merge(dict(out[k]), v)
+            out[k] = deep_merge(dict(out[k]), v)
         else:
             out[k] = v
     return out
@@ -402,12 +403,12 @@ def load_config(
     preset = preset or file_data.get("preset")
     if preset:
         data = preset_dict(preset)
-    data = _deep_merge(data, file_data)
+    data = deep_merge(data, file_data)
     if isinstance(overrides, Mapping):
-        data = _deep_merge(data, overrides)
+        data = deep_merge(data, overrides)
     else:
         for item in overrides:
-            data = _deep_merge(data, parse_override(item))
+            data = deep_merge(data, parse_override(item))
     return config_from_dict(data)
 
 
@@ -420,4 +421,4 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
 
 def with_overrides(config: Config, overrides: Mapping[str, Any]) -> Config:
     """A copy of ``config`` with nested ``overrides`` applied and re-validated."""
-    return config_from_dict(_deep_merge(config.to_dict(), overrides))
+    return config_from_dict(deep_merge(config.to_dict(), overrides))

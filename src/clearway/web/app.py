@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 import streamlit as st
 
-from clearway.config import PRESETS, load_config, parse_override
+from clearway.config import PRESETS, deep_merge, load_config, parse_override
 from clearway.errors import ClearwayError
 from clearway.pipeline import Pipeline
 from clearway.types import Frame, FrameResult
@@ -47,20 +47,14 @@ def _args() -> argparse.Namespace:
     return p.parse_known_args(sys.argv[1:])[0]
 
 
-def _merge(into: dict[str, Any], item: dict[str, Any]) -> dict[str, Any]:
-    for k, v in item.items():
-        into[k] = _merge(into.get(k, {}), v) if isinstance(v, dict) else v
-    return into
-
-
 def _base_overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if args.config:
         from clearway.config import read_config_file
 
-        _merge(out, read_config_file(args.config))
+        out = deep_merge(out, read_config_file(args.config))
     for item in args.overrides:
-        _merge(out, parse_override(item))
+        out = deep_merge(out, parse_override(item))
     out.pop("preset", None)
     return out
 
