@@ -1,21 +1,26 @@
 # Quick start: `make demo` (install + offline demo) and `make test` (install + whole suite).
-PYTHON ?= python3
-VENV   ?= .venv
-BIN     = $(VENV)/bin
-OUT    ?= demo_out
+# Both install the exact versions (and hashes) pinned in uv.lock; `make test-latest` tries the newest ones.
+PYTHON     ?= python3
+UV_VERSION ?= 0.13.15
+TOOLS      ?= .tools
+UV          = $(TOOLS)/bin/uv
+VENV        = .venv
+BIN         = $(VENV)/bin
+OUT        ?= demo_out
+export UV_PROJECT_ENVIRONMENT = $(VENV)
 
-.PHONY: demo test lint install install-dev clean assets
+.PHONY: demo test test-latest lint install install-dev lock wheel-smoke clean assets
 
-$(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+# uv itself, pinned, in a small bootstrap venv (the only thing installed from an unlocked resolve).
+$(UV):
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/python -m pip install --quiet "uv==$(UV_VERSION)"
 
-install: $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[tflite,tts]"
+install: $(UV)
+	$(UV) sync --locked --quiet --extra tflite --extra tts
 
-install-dev: $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[all]"
-	$(BIN)/python -m pip install --quiet --no-deps "trackers>=2.6"
+install-dev: $(UV)
+	$(UV) sync --locked --quiet --extra all
 
 demo: install
 	$(BIN)/clearway demo --out $(OUT)
@@ -27,16 +32,44 @@ test: install-dev assets
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
+# Refresh uv.lock to the newest versions pyproject.toml allows (commit the result once `make test` passes).
+lock: $(UV)
+	$(UV) lock --upgrade
+
+# The suite against the newest versions pyproject.toml allows, in its own venv: finds drift on purpose.
+test-latest: $(UV) assets
+	rm -rf .venv-latest
+	$(UV) venv --quiet .venv-latest
+	VIRTUAL_ENV=.venv-latest $(UV) pip install --quiet --upgrade --resolution highest -e ".[all]"
+	.venv-latest/bin/python -m pip --version >/dev/null 2>&1 || true
+	.venv-latest/bin/ruff check .
+	.venv-latest/bin/python -m pytest
+
+# Build the wheel, install it with the locked run-time dependencies into a fresh venv (no source tree on
+# the path) and run it: proves that presets, schema, labels and the C header ship as package data.
+wheel-smoke: $(UV)
+	rm -rf dist .venv-wheel
+	$(UV) build --quiet --wheel --out-dir dist
+	$(UV) export --quiet --frozen --no-emit-project --no-dev --extra tflite --extra tts -o dist/requirements.txt
+	$(UV) venv --quiet .venv-wheel
+	VIRTUAL_ENV=.venv-wheel $(UV) pip install --quiet --require-hashes -r dist/requirements.txt
+	VIRTUAL_ENV=.venv-wheel $(UV) pip install --quiet --no-deps dist/clearway-*.whl
+	cd dist && ../.venv-wheel/bin/clearway --help >/dev/null
+	cd dist && ../.venv-wheel/bin/clearway info
+	cd dist && ../.venv-wheel/bin/python -c "import clearway, sys; assert 'site-packages' in clearway.__file__, clearway.__file__"
+	cd dist && ../.venv-wheel/bin/clearway demo --max-frames 4 --out wheel_demo
+	test -s dist/wheel_demo/demo.jsonl
+
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(TOOLS) .venv-latest .venv-wheel dist $(OUT) .pytest_cache
 
 # Ultralytics sample images (bus.jpg, zidane.jpg) used by the detection tests; taken from the
 # ultralytics wheel on the package registry (AGPL-3.0 images, never committed).
 ULTRALYTICS_WHEEL_VERSION ?= 8.4.190
-assets: $(BIN)/python
+assets: $(UV)
 	@mkdir -p .cache/assets
 	@if [ ! -f .cache/assets/bus.jpg ]; then \
 	  tmp=$$(mktemp -d); \
-	  $(BIN)/python -m pip download --quiet --no-deps -d $$tmp ultralytics==$(ULTRALYTICS_WHEEL_VERSION) && \
-	  $(BIN)/python -c "import zipfile,glob,sys; z=zipfile.ZipFile(glob.glob(sys.argv[1]+'/*.whl')[0]); [open('.cache/assets/'+n.split('/')[-1],'wb').write(z.read(n)) for n in ('ultralytics/assets/bus.jpg','ultralytics/assets/zidane.jpg')]" $$tmp; \
+	  $(TOOLS)/bin/python -m pip download --quiet --no-deps -d $$tmp ultralytics==$(ULTRALYTICS_WHEEL_VERSION) && \
+	  $(TOOLS)/bin/python -c "import zipfile,glob,sys; z=zipfile.ZipFile(glob.glob(sys.argv[1]+'/*.whl')[0]); [open('.cache/assets/'+n.split('/')[-1],'wb').write(z.read(n)) for n in ('ultralytics/assets/bus.jpg','ultralytics/assets/zidane.jpg')]" $$tmp; \
 	  rm -rf $$tmp; fi

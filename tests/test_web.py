@@ -147,6 +147,12 @@ def _handshake_version(dt) -> str:
     profiles = [dt.SRTP_AES128_CM_SHA1_80]
     client = SSL.Connection(a._create_ssl_context(srtp_profiles=profiles))
     server = SSL.Connection(b._create_ssl_context(srtp_profiles=profiles))
+    # aiortc >= 1.17 sets OP_NO_QUERY_MTU on its contexts and gives each connection its datagram size,
+    # as RTCDtlsTransport does; without it OpenSSL fails on its first write to the memory BIO
+    mtu = getattr(dt, "DTLS_MAX_DATAGRAM_LENGTH", None)
+    for conn in (client, server):
+        if mtu is not None:
+            conn.set_ciphertext_mtu(mtu)
     client.set_connect_state()
     server.set_accept_state()
     for _ in range(20):

@@ -44,8 +44,11 @@ def demo_overrides(scene_folder: Path, out: Path, scene: Any, model: str | None,
 
 
 def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: Any, *, scenario: str = "street",
-             width: int = 640, echo=print) -> dict[str, Any]:
-    """Generate, run and evaluate; returns the summary dict (also written to ``out/summary.json``)."""
+             width: int = 640, max_frames: int | None = None, echo=print) -> dict[str, Any]:
+    """Generate, run and evaluate; returns the summary dict (also written to ``out/summary.json``).
+
+    ``max_frames`` shortens the clip to at most that many frames (a quick smoke run).
+    """
     from ..config import with_overrides
     from ..errors import OutputError
     from ..pipeline import Pipeline
@@ -67,6 +70,8 @@ def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: An
     base = make_scenario(scenario, seed, nuisances=True)
     height = round(width * base.camera.height / base.camera.width / 2) * 2
     camera = dataclasses.replace(base.camera, width=width, height=height)
+    if max_frames is not None:
+        seconds = min(seconds, max_frames / camera.fps)
     echo(f"clearway demo: generating a {seconds:g} s '{scenario}' stereo clip ({width}x{height}, "
          f"{camera.fps:g} fps, seed {seed}) ...")
     scene = generate_scene(base, duration_s=seconds, camera=camera, rules=rules)
@@ -126,10 +131,13 @@ def _json_default(x: Any) -> Any:
 @click.option("--scenario", type=click.Choice(["street", "corridor", "dropoff"]), default="street", show_default=True)
 @click.option("--width", type=click.IntRange(96, 1280), default=640, show_default=True,
               help="image width (height keeps 16:9)")
+@click.option("--max-frames", type=click.IntRange(1, None), default=None,
+              help="stop after this many frames (a quick smoke run)")
 @config_options
 @handle_errors
 def command(out_dir: str, seconds: float, seed: int, model: str | None, scenario: str, width: int,
-            config_path: str | None, preset: str | None, overrides: tuple[str, ...]) -> None:
+            max_frames: int | None, config_path: str | None, preset: str | None, overrides: tuple[str, ...]) -> None:
     """Offline demo on a generated stereo scene (no camera, no weights): video, log, speech, evaluation."""
     config = load_cli_config(config_path, preset, overrides)
-    run_demo(Path(out_dir), seconds, seed, model, config, scenario=scenario, width=width, echo=click.echo)
+    run_demo(Path(out_dir), seconds, seed, model, config, scenario=scenario, width=width, max_frames=max_frames,
+             echo=click.echo)
