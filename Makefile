@@ -9,7 +9,7 @@ BIN         = $(VENV)/bin
 OUT        ?= demo_out
 export UV_PROJECT_ENVIRONMENT = $(VENV)
 
-.PHONY: demo test test-latest lint install install-dev lock wheel-smoke clean assets
+.PHONY: demo test test-latest lint install install-dev lock wheel-smoke pip-track-smoke clean assets
 
 # uv itself, pinned, in a small bootstrap venv (the only thing installed from an unlocked resolve).
 $(UV):
@@ -41,9 +41,9 @@ test-latest: $(UV) assets
 	rm -rf .venv-latest
 	$(UV) venv --quiet .venv-latest
 	VIRTUAL_ENV=.venv-latest $(UV) pip install --quiet --upgrade --resolution highest -e ".[all]"
-	.venv-latest/bin/python -m pip --version >/dev/null 2>&1 || true
+	VIRTUAL_ENV=.venv-latest $(UV) pip list --format freeze > .venv-latest/versions.txt
 	.venv-latest/bin/ruff check .
-	.venv-latest/bin/python -m pytest
+	CLEARWAY_UNLOCKED=1 .venv-latest/bin/python -m pytest
 
 # Build the wheel, install it with the locked run-time dependencies into a fresh venv (no source tree on
 # the path) and run it: proves that presets, schema, labels and the C header ship as package data.
@@ -60,8 +60,17 @@ wheel-smoke: $(UV)
 	cd dist && ../.venv-wheel/bin/clearway demo --max-frames 4 --out wheel_demo
 	test -s dist/wheel_demo/demo.jsonl
 
+# What a user gets from plain pip (no lock, no manual steps): `pip install "clearway[track]"` must give one
+# OpenCV (the headless contrib build) and a working ByteTrack.
+pip-track-smoke:
+	rm -rf .venv-pip
+	$(PYTHON) -m venv .venv-pip
+	.venv-pip/bin/python -m pip install --quiet ".[track]"
+	.venv-pip/bin/python -m pip check
+	cd /tmp && $(CURDIR)/.venv-pip/bin/python $(CURDIR)/.ci/track_smoke.py
+
 clean:
-	rm -rf $(VENV) $(TOOLS) .venv-latest .venv-wheel dist $(OUT) .pytest_cache
+	rm -rf $(VENV) $(TOOLS) .venv-latest .venv-wheel .venv-pip dist $(OUT) .pytest_cache
 
 # Ultralytics sample images (bus.jpg, zidane.jpg) used by the detection tests; taken from the
 # ultralytics wheel on the package registry (AGPL-3.0 images, never committed).
