@@ -3,59 +3,16 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import click
 
-from ..errors import InputError
+from ..eval.dispatch import KINDS
 from .common import config_options, handle_errors, load_cli_config
 
 
-def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]:
-    """Frames for grid/navigation runs: a video/folder (``--source``, index = position) or the labels' images."""
-    from ..bench.pipeline_bench import _prepare
-    from ..types import Frame
-
-    if source is not None:
-        import cv2
-
-        path = Path(source)
-        if path.is_dir():
-            files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"))
-            for i, p in enumerate(files):
-                img = cv2.imread(str(p))
-                if img is None:
-                    raise InputError(f"cannot decode {p}")
-                yield Frame(_prepare(img, config), index=i, timestamp=i / 30.0, source=str(p))
-            return
-        cap = cv2.VideoCapture(str(path))
-        if not cap.isOpened():
-            raise InputError(f"cannot open video {path}")
-        fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
-        i = 0
-        try:
-            while True:
-                ok, img = cap.read()
-                if not ok:
-                    break
-                yield Frame(_prepare(img, config), index=i, timestamp=i / fps, source=str(path))
-                i += 1
-        finally:
-            cap.release()
-        return
-    from ..eval.labels import read_image
-
-    if not all(lab.image is not None for lab in labels):
-        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
-    for lab in labels:
-        yield Frame(_prepare(read_image(lab.image), config), index=lab.frame, timestamp=lab.frame / 30.0,
-                    source=str(lab.image))
-
-
 @click.command(name="eval")
-@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene"]))
+@click.argument("kind", type=click.Choice(KINDS))
 @click.argument("data", type=click.Path())
 @click.option("--model", default=None,
               help="model name or path (depth, detection; stereo: detector for per-object distances)")
@@ -85,35 +42,13 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
             report_dir, json_out, progress,
             config_path, preset, overrides) -> None:
     """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
-    from ..eval import labels as L
     from ..eval import report as R
-    from ..eval import runners
+    from ..eval.dispatch import evaluate
 
     config = load_cli_config(config_path, preset, overrides)
-    if kind in ("grid", "navigation"):
-        labels = L.read_navigation_labels(data)
-        if predictions is not None:
-            results = runners.read_results_jsonl(predictions)
-        else:
-            results = runners.run_pipeline(config, _frames(labels, source, config), progress)
-        fn = runners.eval_grid if kind == "grid" else runners.eval_navigation
-        evals = [fn(labels, results, str(data))]
-    elif kind == "depth":
-        evals = [runners.eval_depth(data, model or config.depth.model or None, limit, progress,
-                                    include_unregistered=include_unregistered, scaling=scaling)]
-    elif kind == "detection":
-        evals = [runners.eval_detection(data, model or config.detector.model, conf, limit=limit, progress=progress,
-                                        fmt=fmt)]
-    elif kind == "stereo":
-        nd = num_disparities
-        if nd is not None and nd != "auto":
-            if not nd.isdigit() or int(nd) % 16 or int(nd) < 16:
-                raise InputError(f"--num-disparities must be 'auto' or a multiple of 16, got {nd!r}")
-            nd = int(nd)
-        evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
-                                     num_disparities=nd)]
-    else:
-        evals = runners.eval_scene(data, config, progress)
+    evals = evaluate(kind, data, config, model=model, predictions=predictions, source=source, conf=conf, fmt=fmt,
+                     num_disparities=num_disparities, scaling=scaling, include_unregistered=include_unregistered,
+                     limit=limit, progress=progress)
     for r in evals:
         click.echo(R.section(r))
     if json_out:

@@ -8,7 +8,7 @@ import click
 
 from .. import __version__
 
-SUBCOMMANDS = ("run", "demo", "bench", "eval", "models", "calibrate", "web", "info")
+SUBCOMMANDS = ("run", "demo", "bench", "eval", "batch", "models", "calibrate", "web", "info")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

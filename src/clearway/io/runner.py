@@ -291,8 +291,12 @@ class Runner:
 
 
 def run(source: Any, config: Any = None, *, right: Any = None, pipeline: Any = None, max_frames: int | None = None,
-        progress: bool = False, on_result: Callable[[FrameResult], None] | None = None) -> RunSummary:
+        progress: bool = False, on_result: Callable[[FrameResult], None] | None = None,
+        on_start: Callable[[Runner], None] | None = None) -> RunSummary:
     """Open ``source``, build the pipeline from ``config`` (outputs included), run, close everything.
+
+    ``on_start`` receives the :class:`Runner` before the first frame (e.g. to call ``runner.stop`` from
+    another thread).
 
     Everything is checked before the first frame is processed: outputs (``OutputError``),
     the source (``SourceError``) and the stages (``ConfigError``, ``ModelError``, ...).
@@ -316,6 +320,8 @@ def run(source: Any, config: Any = None, *, right: Any = None, pipeline: Any = N
             outputs.write_event("start", version=_version(), source=src.name, live=src.live, config=cfg.to_dict())
         runner = Runner(src, pipe, stale_after_s=cfg.pipeline.stale_after_s,
                         max_frames=max_frames or cfg.pipeline.max_frames, progress=progress, on_result=on_result)
+        if on_start is not None:
+            on_start(runner)
         return runner.run()
     finally:
         src.close()

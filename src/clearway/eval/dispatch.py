@@ -1,0 +1,99 @@
+"""One entry point for every evaluation kind: ``evaluate(kind, data, config, ...) -> [EvalResult]``.
+
+``clearway eval`` and ``clearway batch eval`` both call :func:`evaluate`, so a dataset scored on its own
+and the same dataset scored inside a batch give the same results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from . import runners
+from .runners import EvalResult
+
+KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+
+
+def label_frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]:
+    """Frames for grid/navigation runs: a video/folder (``source``, index = position) or the labels' images."""
+    from ..bench.pipeline_bench import _prepare
+    from ..types import Frame
+
+    if source is not None:
+        import cv2
+
+        path = Path(source)
+        if path.is_dir():
+            files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+            for i, p in enumerate(files):
+                img = cv2.imread(str(p))
+                if img is None:
+                    raise InputError(f"cannot decode {p}")
+                yield Frame(_prepare(img, config), index=i, timestamp=i / 30.0, source=str(p))
+            return
+        cap = cv2.VideoCapture(str(path))
+        if not cap.isOpened():
+            raise InputError(f"cannot open video {path}")
+        fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+        i = 0
+        try:
+            while True:
+                ok, img = cap.read()
+                if not ok:
+                    break
+                yield Frame(_prepare(img, config), index=i, timestamp=i / fps, source=str(path))
+                i += 1
+        finally:
+            cap.release()
+        return
+    from .labels import read_image
+
+    if not all(lab.image is not None for lab in labels):
+        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
+    for lab in labels:
+        yield Frame(_prepare(read_image(lab.image), config), index=lab.frame, timestamp=lab.frame / 30.0,
+                    source=str(lab.image))
+
+
+def parse_num_disparities(value: str | int | None) -> int | str | None:
+    """``None``, ``"auto"`` or a positive multiple of 16 (InputError otherwise)."""
+    if value is None or value == "auto":
+        return value
+    text = str(value)
+    if not text.isdigit() or int(text) % 16 or int(text) < 16:
+        raise InputError(f"--num-disparities must be 'auto' or a multiple of 16, got {value!r}")
+    return int(text)
+
+
+def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = None, predictions: str | None = None,
+             source: str | None = None, conf: float = 0.25, fmt: str = "auto",
+             num_disparities: str | int | None = None, scaling: str = "median", include_unregistered: bool = False,
+             limit: int | None = None, progress: bool = True) -> list[EvalResult]:
+    """Score ``kind`` on the labelled ``data`` with ``config``; the options are those of ``clearway eval``."""
+    from . import labels as L
+
+    if kind not in KINDS:
+        raise InputError(f"unknown evaluation kind {kind!r}; choose one of {', '.join(KINDS)}")
+    data = str(data)
+    if kind in ("grid", "navigation"):
+        nav = L.read_navigation_labels(data)
+        if predictions is not None:
+            results = runners.read_results_jsonl(predictions)
+        else:
+            results = runners.run_pipeline(config, label_frames(nav, source, config), progress)
+        fn = runners.eval_grid if kind == "grid" else runners.eval_navigation
+        return [fn(nav, results, data)]
+    if kind == "depth":
+        return [runners.eval_depth(data, model or config.depth.model or None, limit, progress,
+                                   include_unregistered=include_unregistered, scaling=scaling)]
+    if kind == "detection":
+        return [runners.eval_detection(data, model or config.detector.model, conf, limit=limit, progress=progress,
+                                       fmt=fmt)]
+    if kind == "stereo":
+        return [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
+                                    num_disparities=parse_num_disparities(num_disparities))]
+    return runners.eval_scene(data, config, progress)
