@@ -24,6 +24,7 @@ BUILDERS: tuple[tuple[str, str, str | None], ...] = (
     ("perception", "clearway.depth.stage:build", "depth"),
     ("perception", "clearway.stereo.stage:build_disparity", "stereo"),
     ("mapping", "clearway.stereo.stage:build_distance", "stereo"),
+    ("mapping", "clearway.geometry.stage:build", "camera"),
     ("mapping", "clearway.depth.stage:build_fusion", "fusion"),
     ("mapping", "clearway.grid.stage:build", "grid"),
     ("reasoning", "clearway.stereo.stage:build_collision", "collision"),

@@ -239,6 +239,80 @@ class CollisionConfig(_Section):
     track_timeout_s: float = Field(2.0, gt=0, description="forget a track not seen for this long")
 
 
+class CameraConfig(_Section):
+    """The monocular camera model for metric geometry (issue #17; see docs/geometry.md).
+
+    Intrinsics come from ``calibration`` (any format :func:`clearway.stereo.load_calibration` reads;
+    the left camera), else ``focal_px``, else ``hfov_deg``; the principal point defaults to the image
+    centre. ``image_size`` is the size (width, height) the calibration, ``focal_px`` and
+    ``horizon_row`` refer to; everything is rescaled to the frame size. The horizon is ``horizon_row``
+    (pixels of ``image_size``), else ``horizon_y`` (fraction of the height, 0 = top), else it follows
+    from ``pitch_deg`` (downward tilt) and the principal point.
+    """
+
+    enabled: bool = Field(False, description="run the monocular geometry stage (positions, corridor, TTC)")
+    calibration: str | None = Field(None, description="calibration file (OpenCV YAML/JSON, KITTI, Middlebury)")
+    focal_px: float | None = Field(None, gt=0, description="focal length in pixels of image_size, if no file")
+    hfov_deg: float | None = Field(None, gt=1, lt=179, description="horizontal field of view, if no focal length")
+    image_size: tuple[int, int] | None = Field(
+        None, description="(width, height) the calibration/focal_px/horizon_row refer to; None = the file's or "
+                          "the frame's")
+    height_m: float = Field(1.5, gt=0, le=100, description="camera height above the ground plane, metres")
+    pitch_deg: float = Field(0.0, ge=-60, le=60, description="downward tilt of the optical axis, degrees")
+    horizon_row: float | None = Field(None, description="horizon row in pixels of image_size (overrides pitch)")
+    horizon_y: float | None = Field(None, gt=0, lt=1, description="horizon as a fraction of the image height")
+    horizon: Literal["fixed", "auto"] = Field(
+        "fixed", description="fixed = configured horizon; auto = estimated from lines and objects, configured "
+                             "horizon as the fallback")
+    horizon_sigma_px: float = Field(
+        4.0, gt=0, description="uncertainty of the configured horizon row, pixels of a 640-wide frame")
+    lateral_offset_m: float = Field(0.0, description="camera position right of the ego path's centre, metres")
+
+    @model_validator(mode="after")
+    def _check(self) -> CameraConfig:
+        if self.horizon_row is not None:
+            if self.image_size is None:
+                raise ValueError("camera.horizon_row needs camera.image_size (or use camera.horizon_y)")
+            if not 0 < self.horizon_row < self.image_size[1]:
+                raise ValueError(f"camera.horizon_row {self.horizon_row} is outside the image "
+                                 f"(0..{self.image_size[1]} rows of camera.image_size)")
+        if self.image_size is not None and min(self.image_size) < 2:
+            raise ValueError(f"camera.image_size must be positive, got {self.image_size}")
+        return self
+
+
+class GeometryConfig(_Section):
+    """Per-object metric position, ego corridor and scale-change TTC (issue #17; docs/geometry.md).
+
+    Runs when ``camera.enabled``. Distances from ground contact and class-size priors are combined
+    with stereo / depth-model distances by inverse variance.
+    """
+
+    corridor: Literal["walker", "vehicle", "robot"] = Field(
+        "walker", description="ego corridor: walker = body + margin, vehicle = lane, robot = its width")
+    body_width_m: float = Field(0.5, gt=0, description="walker shoulder width, metres")
+    body_margin_m: float = Field(0.25, ge=0, description="walker clearance each side, metres")
+    lane_half_width_m: float = Field(1.8, gt=0, description="vehicle corridor half-width (lane), metres")
+    robot_width_m: float = Field(0.6, gt=0, description="robot width, metres")
+    robot_margin_m: float = Field(0.1, ge=0, description="robot clearance each side, metres")
+    corridor_range_m: float = Field(60.0, gt=0, description="objects farther than this are never in path")
+    priors: dict[str, tuple[float, float]] = Field(
+        default_factory=dict, description="class -> (height m, sigma m); overrides the built-in priors")
+    size_prior: bool = Field(True, description="use class-size priors as a second distance estimate")
+    row_sigma_px: float = Field(1.5, gt=0, description="box-edge localisation sigma, pixels of a 640-wide frame")
+    height_sigma_m: float = Field(0.05, ge=0, description="uncertainty of camera.height_m, metres")
+    stereo_disparity_sigma_px: float = Field(0.5, gt=0, description="stereo distance sigma from this disparity "
+                                             "sigma when stereo gives none")
+    depth_rel_sigma: float = Field(0.5, gt=0, description="relative sigma of a depth-model metric distance "
+                                   "(FastDepth AbsRel on KITTI is 0.42, docs/depth.md)")
+    use_depth_model: bool = Field(True, description="combine depth-model metric distances when present")
+    ttc: bool = Field(True, description="time to collision from the scale change of tracked boxes")
+    ttc_window: int = Field(8, ge=3, le=120, description="frames of box scale per track for the TTC fit")
+    ttc_min_samples: int = Field(4, ge=3, description="fewer frames of a track = no TTC")
+    ttc_min_rate: float = Field(0.05, ge=0, description="log-scale growth (1/s) below which the object is "
+                                "not approaching (TTC > 20 s)")
+
+
 class SpeechConfig(_Section):
     """Spoken guidance (seed 002 §3.6; see docs/speech.md)."""
 
@@ -302,6 +376,8 @@ class Config(_Section):
     speech: SpeechConfig = Field(default_factory=SpeechConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
     pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
+    camera: CameraConfig = Field(default_factory=CameraConfig)
+    geometry: GeometryConfig = Field(default_factory=GeometryConfig)
 
     @model_validator(mode="after")
     def _check(self) -> Config:

@@ -120,6 +120,9 @@ class Detections:
         names: label map ``class_id -> name`` of the model that produced them.
         track_id: optional ``(N,)`` int64 tracker ids (``-1`` = untracked).
         distance_m: optional ``(N,)`` float32 metric distance in metres (``NaN`` = unknown).
+        xyz_m: optional ``(N, 3)`` float32 position ``X`` (right), ``Y`` (down), ``Z`` (forward along the
+            ground) in metres, in the level ego frame of :mod:`clearway.geometry.camera` (``NaN`` = unknown).
+        xyz_sigma_m: optional ``(N, 3)`` float32 1-sigma uncertainties of ``xyz_m``, metres.
         data: extra per-detection arrays of length N (e.g. ``"nearness"``, ``"tier"``).
 
     Index with a boolean mask, an integer array or a slice to get a subset::
@@ -134,6 +137,8 @@ class Detections:
     track_id: np.ndarray | None = None
     distance_m: np.ndarray | None = None
     data: dict[str, np.ndarray] = field(default_factory=dict)
+    xyz_m: np.ndarray | None = None
+    xyz_sigma_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.xyxy = np.asarray(self.xyxy, dtype=np.float32).reshape(-1, 4)
@@ -157,6 +162,13 @@ class Detections:
             self.distance_m = np.asarray(self.distance_m, dtype=np.float32).reshape(-1)
             if len(self.distance_m) != n:
                 raise InputError(f"distance_m has length {len(self.distance_m)}, expected {n}")
+        for name in ("xyz_m", "xyz_sigma_m"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.asarray(value, dtype=np.float32).reshape(-1, 3)
+                if len(value) != n:
+                    raise InputError(f"{name} has length {len(value)}, expected {n}")
+                setattr(self, name, value)
         for key, value in list(self.data.items()):
             value = np.asarray(value)
             if len(value) != n:
@@ -185,6 +197,8 @@ class Detections:
             track_id=None if self.track_id is None else self.track_id[index],
             distance_m=None if self.distance_m is None else self.distance_m[index],
             data={k: v[index] for k, v in self.data.items()},
+            xyz_m=None if self.xyz_m is None else self.xyz_m[index],
+            xyz_sigma_m=None if self.xyz_sigma_m is None else self.xyz_sigma_m[index],
         )
 
     def __iter__(self) -> Iterator[Detections]:
@@ -220,6 +234,9 @@ class Detections:
             if all(v is None for v in values):
                 return None
             fill = -1 if attr == "track_id" else np.nan
+            if attr in ("xyz_m", "xyz_sigma_m"):
+                return np.concatenate([np.full((len(p), 3), np.nan) if v is None else v
+                                       for p, v in zip(parts, values)])
             return np.concatenate([np.full(len(p), fill) if v is None else v for p, v in zip(parts, values)])
 
         keys = set().union(*(p.data.keys() for p in parts))
@@ -232,6 +249,8 @@ class Detections:
             track_id=cat("track_id"),
             distance_m=cat("distance_m"),
             data=data,
+            xyz_m=cat("xyz_m"),
+            xyz_sigma_m=cat("xyz_sigma_m"),
         )
 
     def to_list(self) -> list[dict[str, Any]]:
@@ -249,6 +268,11 @@ class Detections:
                 rec["track_id"] = int(self.track_id[i])
             if self.distance_m is not None:
                 rec["distance_m"] = _float_or_none(self.distance_m[i])
+            for name in ("xyz_m", "xyz_sigma_m"):
+                value = getattr(self, name)
+                if value is not None:
+                    rec[name] = None if not np.isfinite(value[i]).all() else \
+                        [round(float(v), 3) for v in value[i]]
             for k, v in self.data.items():
                 item = v[i]
                 rec[k] = item.item() if isinstance(item, np.generic) else item
@@ -262,6 +286,13 @@ class Detections:
         names = {int(r["class_id"]): str(r.get("class_name", r["class_id"])) for r in records}
         has_track = any("track_id" in r for r in records)
         has_dist = any("distance_m" in r for r in records)
+
+        def xyz(name: str) -> np.ndarray | None:
+            if not any(name in r for r in records):
+                return None
+            return np.array([[np.nan] * 3 if r.get(name) is None else r[name] for r in records],
+                            np.float32).reshape(-1, 3)
+
         return cls(
             xyxy=np.array([r["xyxy"] for r in records], np.float32).reshape(-1, 4),
             confidence=[r["confidence"] for r in records],
@@ -271,6 +302,8 @@ class Detections:
             distance_m=[np.nan if r.get("distance_m") is None else r["distance_m"] for r in records]
             if has_dist
             else None,
+            xyz_m=xyz("xyz_m"),
+            xyz_sigma_m=xyz("xyz_sigma_m"),
         )
 
 
