@@ -13,7 +13,9 @@ which contradicts §3.5 and the 1 = near convention of §3.3, so §3.5 is used):
 * metres:   Near ``d < near_m`` (2 m), Medium ``near_m <= d < far_m``, Far ``d >= far_m`` (5 m).
 
 Zones (seed §3.5): Left ``cx < zone_left`` (0.33), Center ``zone_left <= cx <= zone_right``,
-Right ``cx > zone_right`` (0.66).
+Right ``cx > zone_right`` (0.66). When the geometry stage knows an object's ground footprint
+(``detections.data["in_path"]`` 1/0), Center means *in the metric ego corridor* and Left/Right the
+side of the footprint instead (:func:`metric_zones`); objects with unknown geometry keep the thirds.
 """
 
 from __future__ import annotations
@@ -89,6 +91,29 @@ def sample_map(values: np.ndarray, xyxy: np.ndarray, mode: str = "center") -> np
     return out
 
 
+def metric_zones(zone: np.ndarray, in_path: np.ndarray, x_left_m: np.ndarray | None,
+                 x_right_m: np.ndarray | None) -> np.ndarray:
+    """Zones from the metric ego corridor (``clearway.geometry``) where an object's geometry is known.
+
+    ``in_path`` is 1 (footprint overlaps the corridor) -> Center; 0 -> Left or Right by the sign of the
+    footprint centre ``(x_left_m + x_right_m) / 2`` (metres, right positive; the box centre's image
+    side when the footprint is missing); -1 (unknown) keeps the image-third zone.
+    """
+    ip = np.asarray(in_path).astype(np.int64)
+    out = np.asarray(zone, dtype=object).copy()
+    out[ip == 1] = CENTER
+    off = ip == 0
+    if off.any():
+        if x_left_m is not None and x_right_m is not None:
+            mid = (np.asarray(x_left_m, np.float64) + np.asarray(x_right_m, np.float64)) * 0.5
+        else:
+            mid = np.full(len(ip), np.nan)
+        image_side = np.where(out == LEFT, -1.0, 1.0)
+        side = np.where(np.isfinite(mid), mid, image_side)
+        out[off] = np.where(side[off] < 0, LEFT, RIGHT)
+    return out
+
+
 @dataclass
 class SceneObjects:
     """Per-object spatial facts of one frame, as parallel arrays of length N.
@@ -135,6 +160,9 @@ def classify(detections: Detections | None, depth: DepthMap | None, frame_width:
     n = len(xyxy)
     cx = (xyxy[:, 0] + xyxy[:, 2]) * (0.5 / max(int(frame_width), 1))
     zone = zone_of(cx, config.zone_left, config.zone_right)
+    in_path = detections.data.get("in_path")
+    if in_path is not None:
+        zone = metric_zones(zone, in_path, detections.data.get("x_left_m"), detections.data.get("x_right_m"))
 
     dist = np.full(n, np.nan, np.float32)
     if detections.distance_m is not None:

@@ -17,6 +17,11 @@ thresholds, which are ``hysteresis`` (20 %) looser (``Z > (1+h)*d_safe``, ``TTC 
 WARNING once entered stays at least ``cooldown_s`` (openpilot: TTC < 2.5 s held, 5 s between alerts),
 so alerts are at least ``cooldown_s`` apart and never flicker. Untracked objects (``track_id`` -1
 or none) get their raw level each frame, without TTC.
+
+With monocular geometry (``clearway.geometry``): a tracked object's TTC is the smaller of the
+distance-slope TTC and ``detections.data["ttc_s"]`` (TTC from the box's scale change), and an object
+with ``data["in_path"] == 0`` (footprint outside the metric ego corridor) gives no evidence (raw
+SAFE; the debouncing above still applies).
 """
 
 from __future__ import annotations
@@ -166,11 +171,15 @@ class CollisionMonitor:
         dist = detections.distance_m if detections.distance_m is not None else np.full(len(detections), np.nan)
         tids = detections.track_id if detections.track_id is not None else np.full(len(detections), -1)
         names = detections.class_name
+        scale_ttc = detections.data.get("ttc_s")  # clearway.geometry: TTC from the box's scale change
+        in_path = detections.data.get("in_path")  # clearway.geometry: 1 in the ego corridor, 0 not, -1 unknown
         out: list[HazardWarning] = []
         for i in range(len(detections)):
             z = float(dist[i])
             tid = int(tids[i])
             ttc = float("nan")
+            # an object whose footprint is outside the metric ego corridor is no collision threat
+            off_path = in_path is not None and int(in_path[i]) == 0
             if tid >= 0:
                 tr = self._tracks.setdefault(tid, _Track())
                 tr.last_seen = timestamp
@@ -181,9 +190,12 @@ class CollisionMonitor:
                         tr.times.popleft()
                         tr.dists.popleft()
                 ttc = time_to_collision(tr.times, tr.dists, c.ttc_min_samples)
-                level = self._debounce(tr, z, ttc, d_safe, timestamp)
+                if scale_ttc is not None and math.isfinite(float(scale_ttc[i])):
+                    ttc = min(ttc, float(scale_ttc[i])) if not math.isnan(ttc) else float(scale_ttc[i])
+                level = self._debounce(tr, math.nan if off_path else z, math.nan if off_path else ttc, d_safe,
+                                       timestamp)
             else:
-                level = self.raw_level(z, ttc, d_safe)
+                level = WarningLevel.SAFE if off_path else self.raw_level(z, ttc, d_safe)
             out.append(HazardWarning(
                 kind="collision", level=level, message=_message(str(names[i]), level, z, ttc),
                 object_index=i, track_id=tid if tid >= 0 else None,
