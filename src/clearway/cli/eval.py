@@ -55,7 +55,7 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 
 
 @click.command(name="eval")
-@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene"]))
+@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene", "distance"]))
 @click.argument("data", type=click.Path())
 @click.option("--model", default=None,
               help="model name or path (depth, detection; stereo: detector for per-object distances)")
@@ -74,6 +74,10 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
               help="depth: median scaling per image (scale-ambiguous models) or score metric output as is")
 @click.option("--include-unregistered", is_flag=True,
               help="depth: also score depth that is not registered to the image (the raw NYU frame)")
+@click.option("--depth-model", "depth_model", default=None,
+              help="distance: also score this depth model's metres alone and combined with the geometry")
+@click.option("--boxes", type=click.Choice(["detector", "labels"]), default="detector", show_default=True,
+              help="distance: detector boxes matched to the labels (needs --model), or the labels' own boxes")
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="evaluate at most this many images/pairs")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
               help="write a Markdown report with plots into this folder")
@@ -81,10 +85,10 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
-def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered, limit,
-            report_dir, json_out, progress,
+def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered,
+            depth_model, boxes, limit, report_dir, json_out, progress,
             config_path, preset, overrides) -> None:
-    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
+    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene, distance) on the labelled DATA."""
     from ..eval import labels as L
     from ..eval import report as R
     from ..eval import runners
@@ -112,6 +116,10 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
             nd = int(nd)
         evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
                                      num_disparities=nd)]
+    elif kind == "distance":
+        from ..eval.distance import eval_distance
+
+        evals = [eval_distance(data, config, model or config.detector.model, depth_model, boxes, limit, progress)]
     else:
         evals = runners.eval_scene(data, config, progress)
     for r in evals:

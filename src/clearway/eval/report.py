@@ -214,6 +214,10 @@ def section(result: EvalResult) -> str:
             lines += ["", _md(["pair", "class", "box (px)", "GT (m)", "stereo (m)", "error (m)"],
                               [[o["pair"], o["class"], o["xyxy"], _fmt(o["gt_m"]), _fmt(o["pred_m"]),
                                 _fmt(o["error_m"])] for o in result.series.get("objects", [])])]
+    elif result.kind == "distance":
+        from .distance import section as distance_section
+
+        return distance_section(result)
     else:
         lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
     if result.notes:
