@@ -208,3 +208,28 @@ def test_cli_eval_distance_and_ttc(shared, tmp_path):
     res = CliRunner().invoke(cli, ["eval", "distance", str(shared("data", "stereo", "kitti_object_000107")),
                                    "--boxes", "labels", "--no-progress"])
     assert res.exit_code != 0 and "label_2" in res.output and "Traceback" not in res.output
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 5.0])
+def test_horizon_on_rendered_frames_with_known_pitch(pitch_deg):
+    """The scene generator's ray caster: a corridor with two walls, two people and a car."""
+    from clearway.synthetic.generator import generate_scene
+    from clearway.synthetic.scene import Box, Person, SceneSpec, StereoCameraSpec, Wall
+
+    cam = StereoCameraSpec(width=320, height=180, hfov_deg=70, height_m=1.6, pitch_deg=pitch_deg, fps=10,
+                           speed_mps=1.0)
+    spec = SceneSpec(name="horizon", duration_s=0.3, camera=cam, walls=(Wall(-2.5), Wall(2.5)),
+                     obstacles=(Person(center=(-1.0, 6.0)), Person(center=(1.5, 10.0)),
+                                Box(center=(0.5, 14.0), size=(1.8, 4.0, 1.5), class_name="car")))
+    scene = generate_scene(spec)
+    truth = CameraModel(cam.f, cam.f, cam.cx, cam.cy, 320, 180, 1.6, math.radians(pitch_deg)).horizon_row
+    # configured level camera (pitch 0): the estimator must find the real pitch
+    est = HorizonEstimator(prior_row=cam.cy, prior_sigma=cam.f * math.tan(math.radians(8.0)), rate_px_s=9.0)
+    for f in scene.frames:
+        boxes = np.array([b.xyxy for b in f.boxes])
+        lines = horizon_from_lines(f.image, below_row=cam.cy - 18)
+        objects = horizon_from_objects(boxes, [b.class_name for b in f.boxes], 1.6, 180)
+        assert lines is not None and abs(lines.row - truth) < 3.0
+        assert objects is not None and abs(objects.row - truth) < 2.0
+        est.update(f.index / 10, [objects, lines])
+    assert est.row == pytest.approx(truth, abs=1.5) and est.confidence > 0.5

@@ -3,7 +3,8 @@
 Two cues, each giving the horizon row with a sigma (pixels of the frame):
 
 * **vanishing point of straight edges** (:func:`horizon_from_lines`): lines that are horizontal in
-  the world (lane markings, kerbs, wall/floor edges, window rows) meet on the horizon. Segments from
+  the world (lane markings, kerbs, wall/floor edges, wall tops, window rows) meet on the horizon,
+  above the ground lines and below the overhead ones. Segments from
   ``cv2.HoughLinesP`` on Canny edges, between 15 and 75 degrees from the image horizontal (vertical
   edges never meet on the horizon, near-horizontal ones meet anywhere), are intersected pairwise for
   one left- and one right-leaning segment; the vanishing point is the intersection that the greatest
@@ -72,14 +73,13 @@ def horizon_from_lines(image: np.ndarray, segments: np.ndarray | None = None, ma
                        below_row: float | None = None) -> HorizonCue | None:
     """Horizon row from the vanishing points of left/right-leaning segments; ``None`` when too few.
 
-    ``below_row``: only segments wholly below this row are used (ground lines: lane markings, kerbs,
-    floor edges, rather than roof lines and foliage); the stage passes the configured horizon minus
-    10 % of the frame height.
+    ``below_row`` splits the segments: one reaching below it is a ground line (lane marking, kerb,
+    floor edge) whose vanishing point must lie above it; one wholly above it an overhead line (wall
+    top, ceiling edge, roof line) whose vanishing point must lie below it. The stage passes the
+    configured horizon minus 10 % of the frame height; default half the height.
     """
     h, w = image.shape[:2]
     seg = line_segments(image) if segments is None else np.asarray(segments, np.float64).reshape(-1, 4)
-    if below_row is not None and len(seg):
-        seg = seg[np.minimum(seg[:, 1], seg[:, 3]) > below_row]
     if len(seg) < 2:
         return None
     dx, dy = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
@@ -104,17 +104,22 @@ def horizon_from_lines(image: np.ndarray, segments: np.ndarray | None = None, ma
     with np.errstate(divide="ignore", invalid="ignore"):
         t = ((qx - px) * dy[j] - (qy - py) * dx[j]) / cross
     vx, vy = px + t * dx[i], py + t * dy[i]
-    # the vanishing point lies above both segments (lines recede upwards) and not far outside the frame
-    top = np.minimum(np.minimum(seg[i, 1], seg[i, 3]), np.minimum(seg[j, 1], seg[j, 3]))
-    ok &= np.isfinite(vx) & (vy <= top + 2.0) & (vy > -0.5 * h) & (vx > -0.5 * w) & (vx < 1.5 * w)
+    # a vanishing point lies beyond one end of each segment (above a ground line, below an overhead
+    # one: a line never passes through its own vanishing point), and not far outside the frame
+    ytop, ybot = np.minimum(seg[:, 1], seg[:, 3]), np.maximum(seg[:, 1], seg[:, 3])
+    ground = ybot > (h / 2.0 if below_row is None else below_row)
+    beyond = np.where(ground, ytop + 2.0, -np.inf), np.where(ground, np.inf, ybot - 2.0)
+    beyond_i = (vy <= beyond[0][i]) | (vy >= beyond[1][i])
+    beyond_j = (vy <= beyond[0][j]) | (vy >= beyond[1][j])
+    ok &= np.isfinite(vx) & beyond_i & beyond_j & (vy > -0.5 * h) & (vx > -0.5 * w) & (vx < 1.5 * w)
     if ok.sum() < 1:
         return None
     vx, vy = vx[ok], vy[ok]
     # consensus: the candidate that the greatest length of segments points at (within 1 % of the width)
     nx, ny = -dy / length, dx / length  # unit normals of the segment lines
     dist = np.abs((vx[:, None] - seg[None, :, 0]) * nx[None, :] + (vy[:, None] - seg[None, :, 1]) * ny[None, :])
-    above = vy[:, None] <= np.minimum(seg[:, 1], seg[:, 3])[None, :] + 2.0
-    inlier = (dist < CONSENSUS_FRAC * w) & above
+    side_ok = (vy[:, None] <= beyond[0][None, :]) | (vy[:, None] >= beyond[1][None, :])
+    inlier = (dist < CONSENSUS_FRAC * w) & side_ok
     score = (inlier * length[None, :]).sum(axis=1)
     best = int(np.argmax(score))
     members = inlier[best]
