@@ -31,6 +31,10 @@ from .common import config_options, handle_errors, load_cli_config
               help="depth: median scaling per image (scale-ambiguous models) or score metric output as is")
 @click.option("--include-unregistered", is_flag=True,
               help="depth: also score depth that is not registered to the image (the raw NYU frame)")
+@click.option("--depth-model", "depth_model", default=None,
+              help="distance: also score this depth model's metres alone and combined with the geometry")
+@click.option("--boxes", type=click.Choice(["detector", "labels"]), default="detector", show_default=True,
+              help="distance: detector boxes matched to the labels (needs --model), or the labels' own boxes")
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="evaluate at most this many images/pairs")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
               help="write a Markdown report with plots into this folder")
@@ -38,17 +42,16 @@ from .common import config_options, handle_errors, load_cli_config
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
-def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered, limit,
-            report_dir, json_out, progress,
-            config_path, preset, overrides) -> None:
-    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
+def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered,
+            depth_model, boxes, limit, report_dir, json_out, progress, config_path, preset, overrides) -> None:
+    """Evaluate KIND on the labelled DATA (``ttc``: DATA is ``synthetic``, the rendered approach scenarios)."""
     from ..eval import report as R
     from ..eval.dispatch import evaluate
 
     config = load_cli_config(config_path, preset, overrides)
     evals = evaluate(kind, data, config, model=model, predictions=predictions, source=source, conf=conf, fmt=fmt,
                      num_disparities=num_disparities, scaling=scaling, include_unregistered=include_unregistered,
-                     limit=limit, progress=progress)
+                     depth_model=depth_model, boxes=boxes, limit=limit, progress=progress)
     for r in evals:
         click.echo(R.section(r))
     if json_out:

@@ -14,7 +14,7 @@ from ..errors import InputError
 from . import runners
 from .runners import EvalResult
 
-KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene")
+KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene", "distance", "ttc")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 
 
@@ -72,8 +72,10 @@ def parse_num_disparities(value: str | int | None) -> int | str | None:
 def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = None, predictions: str | None = None,
              source: str | None = None, conf: float = 0.25, fmt: str = "auto",
              num_disparities: str | int | None = None, scaling: str = "median", include_unregistered: bool = False,
-             limit: int | None = None, progress: bool = True) -> list[EvalResult]:
-    """Score ``kind`` on the labelled ``data`` with ``config``; the options are those of ``clearway eval``."""
+             depth_model: str | None = None, boxes: str = "detector", limit: int | None = None,
+             progress: bool = True) -> list[EvalResult]:
+    """Score ``kind`` on the labelled ``data`` with ``config``; the options are those of ``clearway eval``
+    (``ttc``: ``data`` is ``synthetic``, the rendered approach scenarios)."""
     from . import labels as L
 
     if kind not in KINDS:
@@ -96,4 +98,12 @@ def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = No
     if kind == "stereo":
         return [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
                                     num_disparities=parse_num_disparities(num_disparities))]
+    if kind == "ttc":
+        from .ttc import eval_ttc
+
+        return [eval_ttc(progress)]
+    if kind == "distance":
+        from .distance import eval_distance
+
+        return [eval_distance(data, config, model or config.detector.model, depth_model, boxes, limit, progress)]
     return runners.eval_scene(data, config, progress)
