@@ -1,11 +1,20 @@
 """Drives the clearway web app in a real headless Chromium (run inside the test's network namespace).
 
-Usage: python web_driver.py URL IMAGE Y4M OUTDIR  -> prints one JSON line of observations.
+Usage:
+    python web_driver.py live URL Y4M OUTDIR SECONDS   -> one JSON line of timed observations
+    python web_driver.py upload URL IMAGE VIDEO OUTDIR -> one JSON line of observations
+
+Live mode: Chromium's fake camera plays a Y4M whose frames carry a frame counter (a strip of
+black/white blocks, see :func:`counter_js`). A script injected into every frame wraps
+``getUserMedia``: it keeps a hidden preview of the camera track (what is being sent) and reads the
+counter from it and from the app's returned (processed) video on every displayed frame, so the test
+can tell which camera frame the page is showing and how long it took to come back.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -14,10 +23,97 @@ from playwright.sync_api import sync_playwright
 
 CHROMIUM_ARGS = [
     "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync",
+    "--disable-component-update", "--disable-sync", "--autoplay-policy=no-user-gesture-required",
     "--use-fake-ui-for-media-stream", "--use-fake-device-for-media-stream",
     "--allow-loopback-in-peer-connection", "--disable-features=WebRtcHideLocalIpsWithMdns",
 ]
+
+# Counter strip geometry, as fractions of a 640x360 frame (tests/test_web_browser.py draws it).
+STRIP = {"x0": 100 / 640, "bw": 20 / 640, "yc": 40 / 360, "bits": 10}
+
+COUNTER_JS = """
+(() => {
+  if (window.__cw || !navigator.mediaDevices) return;
+  const S = __STRIP__;
+  const cw = window.__cw = {local: {}, remote: [], localFrames: 0, remoteFrames: 0, errors: 0};
+  const canvas = document.createElement('canvas');
+  const g = canvas.getContext('2d', {willReadFrequently: true});
+  function decode(v) {
+    const w = v.videoWidth, h = v.videoHeight;
+    if (!w || !h) return null;
+    canvas.width = w; canvas.height = h;
+    g.drawImage(v, 0, 0, w, h);
+    const n = 2 + 2 * S.bits, half = Math.max(1, Math.round(S.bw * w * 0.2));
+    const y = Math.round(S.yc * h);
+    const bits = [];
+    for (let i = 0; i < n; i++) {
+      const x = Math.round((S.x0 + (i + 0.5) * S.bw) * w);
+      const d = g.getImageData(x - half, y - half, 2 * half, 2 * half).data;
+      let s = 0;
+      for (let k = 0; k < d.length; k += 4) s += 0.299 * d[k] + 0.587 * d[k + 1] + 0.114 * d[k + 2];
+      bits.push(s / (d.length / 4) > 110 ? 1 : 0);
+    }
+    if (bits[0] !== 1 || bits[1] !== 0) return null;          // sync blocks: white, black
+    let value = 0;
+    for (let i = 0; i < S.bits; i++) {
+      if (bits[2 + i] === bits[2 + S.bits + i]) return null;  // each bit is followed later by its complement
+      value = value * 2 + bits[2 + i];
+    }
+    return value;
+  }
+  function watch(v, onValue) {
+    const step = () => {
+      try { const n = decode(v); if (n !== null) onValue(n, performance.now()); else cw.errors++; }
+      catch (e) { cw.errors++; }
+      v.requestVideoFrameCallback(step);
+    };
+    v.requestVideoFrameCallback(step);
+  }
+  if (window.RTCPeerConnection) {
+    const PC = window.RTCPeerConnection;
+    cw.pcs = [];
+    window.RTCPeerConnection = function (...a) { const pc = new PC(...a); cw.pcs.push(pc); return pc; };
+    window.RTCPeerConnection.prototype = PC.prototype;
+    cw.dtls = async () => {
+      const out = [];
+      for (const pc of cw.pcs) {
+        (await pc.getStats()).forEach(r => { if (r.type === 'transport') out.push([r.dtlsState, r.tlsVersion]); });
+      }
+      return out;
+    };
+  }
+  const original = navigator.mediaDevices.getUserMedia.bind(navigator.mediaDevices);
+  navigator.mediaDevices.getUserMedia = async (c) => {
+    const stream = await original(c);
+    const preview = document.createElement('video');
+    preview.muted = true; preview.playsInline = true; preview.srcObject = stream;
+    preview.style.cssText = 'position:fixed;left:-10000px;width:64px;height:36px';
+    document.body.appendChild(preview);
+    preview.play();
+    cw.stream = stream;
+    watch(preview, (n, t) => { cw.localFrames++; cw.local[n] = t; });
+    const seen = new Set();
+    const scan = () => {
+      for (const v of document.querySelectorAll('video')) {
+        if (v === preview || seen.has(v) || v.srcObject === stream) continue;
+        seen.add(v);
+        watch(v, (n, t) => {
+          cw.remoteFrames++;
+          const last = cw.remote.length ? cw.remote[cw.remote.length - 1] : null;
+          if (last && last[0] === n) return;                   // the same processed frame repeated
+          const tl = cw.local[n];
+          cw.remote.push([n, t, (tl !== undefined && t - tl >= 0 && t - tl < 10000) ? t - tl : null]);
+        });
+      }
+      setTimeout(scan, 500);
+    };
+    scan();
+    return stream;
+  };
+})();
+""".replace("__STRIP__", json.dumps(STRIP))
+
+EXCEPTION = '[data-testid="stException"]'
 
 
 def wait_text(page, text: str, timeout_s: float) -> bool:
@@ -28,18 +124,111 @@ def wait_text(page, text: str, timeout_s: float) -> bool:
         return False
 
 
-def main(url: str, image: str, y4m: str, outdir: str) -> dict:
-    out: dict = {}
+def _launch(p, y4m: str | None = None):
+    args = list(CHROMIUM_ARGS)
+    if y4m:
+        args.append(f"--use-file-for-fake-video-capture={y4m}")
+    browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=args)
+    ctx = browser.new_context(permissions=["camera"], viewport={"width": 1400, "height": 1000},
+                              accept_downloads=True)
+    ctx.add_init_script(COUNTER_JS)
+    return browser, ctx
+
+
+def _texts(page, selector: str) -> list[str]:
+    try:
+        return page.locator(selector).all_inner_texts()
+    except Exception:
+        return []
+
+
+def _decision(page) -> str | None:
+    for t in _texts(page, '[data-testid="stMarkdownContainer"] h3'):
+        if t.startswith("Decision:"):
+            return t[len("Decision:"):].strip()
+    return None
+
+
+def _counters(page) -> dict:
+    for t in _texts(page, '[data-testid="stCaptionContainer"]'):
+        m = re.search(r"processed (\d+) · dropped (\d+)", t)
+        if m:
+            return {"processed": int(m.group(1)), "dropped": int(m.group(2)), "caption": t}
+    return {}
+
+
+def _spoken(page) -> list[str]:
+    return [t for t in _texts(page, '[data-testid="stCaptionContainer"]') if t.startswith("🔊")]
+
+
+def _cw_state(page, full: bool = False) -> dict | None:
+    remote = "window.__cw.remote" if full else "window.__cw.remote.slice(-1)"
+    for f in page.frames:
+        try:
+            st = f.evaluate("() => window.__cw && window.__cw.stream ? "
+                            f"{{remote: {remote}, localFrames: window.__cw.localFrames, "
+                            "remoteFrames: window.__cw.remoteFrames, errors: window.__cw.errors} : null")
+        except Exception:
+            continue
+        if st:
+            return st
+    return None
+
+
+def live(url: str, y4m: str, outdir: str, seconds: str) -> dict:
+    duration = float(seconds)
+    out: dict = {"samples": [], "exceptions": []}
     shots = Path(outdir)
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True,
-                                    args=[*CHROMIUM_ARGS, f"--use-file-for-fake-video-capture={y4m}"])
-        ctx = browser.new_context(permissions=["camera"], viewport={"width": 1400, "height": 1000})
+        browser, ctx = _launch(p, y4m)
         page = ctx.new_page()
         page.goto(url, wait_until="domcontentloaded")
         out["title"] = wait_text(page, "clearway", 60)
+        page.get_by_text("Live camera", exact=True).click()
+        frame = page.frame_locator("iframe[title*='streamlit_webrtc']").first
+        frame.get_by_role("button", name="START").click(timeout=60000)
+        out["first_decision"] = wait_text(page, "Decision:", 90)
+        t0 = time.monotonic()
+        shot_at = t0 + min(20.0, duration / 2)
+        while time.monotonic() - t0 < duration:
+            sample = {"t": round(time.monotonic() - t0, 2), "decision": _decision(page), **_counters(page),
+                      "spoken": _spoken(page), "stale": bool(_texts(page, "text=perception stale"))}
+            sample.pop("caption", None)
+            exc = _texts(page, EXCEPTION)
+            if exc:
+                out["exceptions"].extend(e[:500] for e in exc if e[:500] not in out["exceptions"])
+            state = _cw_state(page)
+            if state and state["remote"]:
+                sample["shown"] = state["remote"][-1][0]
+            out["samples"].append(sample)
+            if shot_at and time.monotonic() > shot_at:
+                page.screenshot(path=str(shots / "web_live.png"), full_page=True)
+                shot_at = None
+            time.sleep(0.5)
+        out["camera"] = _cw_state(page, full=True)
+        out["dtls"] = None
+        for f in page.frames:
+            try:
+                out["dtls"] = f.evaluate(
+                    "async () => window.__cw && window.__cw.stream ? await window.__cw.dtls() : null")
+            except Exception:
+                continue
+            if out["dtls"]:
+                break
+        out["audio_elements"] = page.locator("audio").count()
+        out["last_caption"] = _counters(page).get("caption", "")
+        browser.close()
+    return out
 
-        # ---- upload mode
+
+def upload(url: str, image: str, video: str, outdir: str) -> dict:
+    out: dict = {"exceptions": []}
+    shots = Path(outdir)
+    with sync_playwright() as p:
+        browser, ctx = _launch(p)
+        page = ctx.new_page()
+        page.goto(url, wait_until="domcontentloaded")
+        out["title"] = wait_text(page, "clearway", 60)
         page.get_by_text("Upload", exact=True).click()
         page.locator("input[type=file]").first.set_input_files(image)
         out["upload_decision"] = wait_text(page, "Decision:", 90)
@@ -50,38 +239,52 @@ def main(url: str, image: str, y4m: str, outdir: str) -> dict:
             out["upload_image"] = True
         except Exception:
             out["upload_image"] = False
-        time.sleep(2)  # let the page finish rendering before the screenshot
-        page.screenshot(path=str(shots / "web_upload.png"), full_page=True)
-        out["decision_text_upload"] = page.get_by_text("Decision:").first.inner_text() if out["upload_decision"] else ""
+        out["decision_image"] = _decision(page)
         # sidebar change: grid rows -> 3, the next processed frame must use it
         rows = page.get_by_label("Grid rows")
         rows.fill("3")
         rows.press("Enter")
         out["upload_grid_3x8"] = wait_text(page, "Grid 3×8", 60)
-
-        # ---- live mode
-        page.get_by_text("Live camera", exact=True).click()
-        frame = page.frame_locator("iframe[title*='streamlit_webrtc']").first
-        frame.get_by_role("button", name="START").click(timeout=60000)
-        video_ok = False
-        t_end = time.time() + 60
-        while time.time() < t_end and not video_ok:
-            time.sleep(1)
+        rows.fill("6")
+        rows.press("Enter")
+        wait_text(page, "Grid 6×8", 60)
+        # a model path outside the server's allowed folders is refused without saying whether it exists
+        model = page.get_by_label("Detector model", exact=False)
+        model.fill("/etc/passwd")
+        model.press("Enter")
+        out["model_refused"] = wait_text(page, "not one of the models this server offers", 30)
+        out["model_refused_text"] = " | ".join(_texts(page, '[data-testid="stAlert"]'))[:500]
+        model.fill("")
+        model.press("Enter")
+        # a video: progress while processing, then the annotated MP4 and the JSONL for download
+        page.locator("input[type=file]").first.set_input_files(video)
+        progress_seen = False
+        t_end = time.time() + 240
+        while time.time() < t_end:
+            if page.locator('[data-testid="stProgress"]').count():
+                progress_seen = True
+            if page.get_by_text("Download annotated video").count():
+                break
+            time.sleep(0.2)
+        out["video_progress"] = progress_seen
+        out["video_decision"] = wait_text(page, "Decision:", 10)
+        page.screenshot(path=str(shots / "web_upload.png"), full_page=True)
+        for label, key in (("Download annotated video", "mp4"), ("Download JSONL", "jsonl")):
             try:
-                dims = frame.locator("video").evaluate_all("vs => vs.map(v => [v.videoWidth, v.currentTime])")
-                video_ok = any(w > 0 and t > 0.5 for w, t in dims)
-            except Exception:
-                pass
-        out["live_video"] = video_ok
-        out["live_decision"] = wait_text(page, "Decision:", 60)
-        out["live_processed"] = wait_text(page, "processed", 10)
-        time.sleep(2)
-        page.screenshot(path=str(shots / "web_live.png"), full_page=True)
-        caption = page.get_by_text("processed").first.inner_text() if out["live_processed"] else ""
-        out["live_caption"] = caption
+                with page.expect_download(timeout=30000) as info:
+                    page.get_by_text(label).first.click()
+                path = shots / f"download.{key}"
+                info.value.save_as(str(path))
+                out[f"download_{key}"] = str(path)
+            except Exception as exc:
+                out[f"download_{key}"] = None
+                out[f"download_{key}_error"] = str(exc)[:300]
+        out["exceptions"] = _texts(page, EXCEPTION)
         browser.close()
     return out
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(*sys.argv[1:5])), flush=True)
+    mode, *rest = sys.argv[1:]
+    result = live(*rest) if mode == "live" else upload(*rest)
+    print(json.dumps(result), flush=True)

@@ -272,6 +272,22 @@ class OutputConfig(_Section):
     video_codec: str = Field("mp4v", min_length=4, max_length=4, description="FourCC of the annotated video")
 
 
+class WebConfig(_Section):
+    """The web app (``clearway web``; see docs/web.md): what a browser may choose, upload and hold."""
+
+    model_dirs: list[str] = Field(default_factory=list, description="folders whose model files the sidebar "
+                                  "offers, besides the registry names and the start-up models' folders")
+    max_sessions: int = Field(4, ge=1, le=64, description="browser sessions with their own pipeline at once")
+    session_idle_s: float = Field(300.0, gt=0, description="a session unseen this long gives its pipeline up")
+    max_upload_mb: int = Field(50, ge=1, le=2000, description="largest upload (Streamlit's server.maxUploadSize)")
+    max_image_pixels: int = Field(25_000_000, ge=1, description="largest uploaded image, decoded pixels (w*h)")
+    max_video_pixels: int = Field(1920 * 1088, ge=1, description="largest uploaded video frame, pixels (w*h)")
+    max_video_frames: int = Field(300, ge=1, description="frames of an uploaded video that are processed")
+    refresh_s: float = Field(0.25, gt=0, le=5, description="live page refresh (decision, grid, speech)")
+    stale_after_s: float = Field(1.0, gt=0, description="live: no processed frame this long = perception "
+                                 "stale, STOP shown and spoken")
+
+
 class StageSpec(_Section):
     """A user stage plugged in by import path ``package.module:factory``."""
 
@@ -302,6 +318,7 @@ class Config(_Section):
     speech: SpeechConfig = Field(default_factory=SpeechConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
     pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
+    web: WebConfig = Field(default_factory=WebConfig)
 
     @model_validator(mode="after")
     def _check(self) -> Config:

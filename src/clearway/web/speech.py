@@ -1,21 +1,38 @@
 """Spoken guidance played by the browser, under the voice policy (seed 002 §3.6).
 
 The server-side speech stage is off in the web app: audio must play on the
-user's device. :class:`BrowserSpeech` runs the same :class:`VoicePolicy` on the
-decision messages and, for each message the policy accepts, synthesises it with
-the chosen backend and embeds it as an autoplaying ``<audio>`` element.
-Synthesis happens in the page's script thread, never in the frame loop.
+user's device. :class:`BrowserSpeech` runs the same :class:`VoicePolicy` on
+every decision it is offered (in live mode: every processed frame, from the
+worker thread), synthesises each accepted message on its own thread (never in
+the frame loop nor the page script) and keeps the newest one as
+:attr:`BrowserSpeech.current`. The page shows that one utterance as a single
+autoplaying ``<audio>`` element inside a container keyed by the utterance's
+sequence number: a page refresh re-renders the same element (no replay, no
+duplicate element), a new utterance mounts a new one (it plays).
 """
 
 from __future__ import annotations
 
+import threading
 import time
+from dataclasses import dataclass
 
 from ..speech.backends import NullBackend, get_backend
 from ..speech.policy import VoicePolicy
-from ..types import FrameResult
+from ..types import Decision
 
 _MIME = {"wav": "audio/wav", "mp3": "audio/mpeg"}
+
+
+@dataclass(frozen=True)
+class Spoken:
+    """One synthesised message: ``seq`` counts accepted utterances of the session from 1."""
+
+    seq: int
+    text: str
+    audio: bytes
+    mime: str
+    t: float  # monotonic seconds when the policy accepted it
 
 
 def browser_speech(backend: str, repeat_delay_s: float, key: str = "browser_speech") -> BrowserSpeech:
@@ -24,6 +41,8 @@ def browser_speech(backend: str, repeat_delay_s: float, key: str = "browser_spee
 
     speech = st.session_state.get(key)
     if not isinstance(speech, BrowserSpeech) or speech.backend_name != backend:
+        if isinstance(speech, BrowserSpeech):
+            speech.close()
         speech = BrowserSpeech(backend, repeat_delay_s)
         st.session_state[key] = speech
     speech.policy.repeat_delay_s = float(repeat_delay_s)
@@ -31,34 +50,99 @@ def browser_speech(backend: str, repeat_delay_s: float, key: str = "browser_spee
 
 
 class BrowserSpeech:
-    """Voice policy + backend for one browser session."""
+    """Voice policy + backend + synthesis thread for one browser session (thread-safe)."""
 
-    def __init__(self, backend: str, repeat_delay_s: float):
+    def __init__(self, backend: str, repeat_delay_s: float, similarity: float = 0.85,
+                 interrupt_critical: bool = True):
         self.backend_name = backend
-        self.policy = VoicePolicy(repeat_delay_s=repeat_delay_s)
+        self.policy = VoicePolicy(repeat_delay_s=repeat_delay_s, similarity_threshold=similarity,
+                                  interrupt_critical=interrupt_critical)
         self.backend = get_backend(backend)
         self.unavailable = self.backend.reason if isinstance(self.backend, NullBackend) else None
-        self.last_spoken: str | None = None
+        self.current: Spoken | None = None
+        self.last_error: str | None = None
+        self.accepted = 0
+        self._pending: tuple[int, str, float] | None = None
+        self._cond = threading.Condition()
+        self._running = True
+        self._thread: threading.Thread | None = None
 
-    def maybe_play(self, result: FrameResult) -> bool:
-        """Speak ``result.decision.message`` in the page if the policy allows; True when audio was added."""
+    @property
+    def last_spoken(self) -> str | None:
+        cur = self.current
+        return None if cur is None else cur.text
+
+    def offer(self, decision: Decision | None, now: float | None = None) -> bool:
+        """Offer a decision's message to the policy; True when it was accepted (synthesis follows)."""
+        if decision is None or self.unavailable:
+            return False
+        now = time.monotonic() if now is None else now
+        with self._cond:
+            utterance = self.policy.offer(decision.message, decision.severity, now)
+            if utterance is None:
+                return False
+            self.accepted += 1
+            self._pending = (self.accepted, utterance.text, now)  # a newer message replaces one not yet made
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._loop, name="clearway-web-speech", daemon=True)
+                self._thread.start()
+            self._cond.notify()
+        return True
+
+    def wait_idle(self, timeout_s: float = 10.0) -> bool:
+        """Wait until nothing is left to synthesise (upload mode shows the audio at once)."""
+        t_end = time.monotonic() + timeout_s
+        with self._cond:
+            while self._pending is not None or self._busy:
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+        return True
+
+    _busy = False
+
+    def _loop(self) -> None:
+        while True:
+            with self._cond:
+                while self._running and self._pending is None:
+                    self._cond.wait(0.5)
+                if not self._running:
+                    return
+                (seq, text, t), self._pending = self._pending, None
+                self._busy = True
+            try:
+                audio = self.backend.synthesize(text)
+                error = None if audio else "the speech backend returned no audio"
+            except Exception as exc:
+                audio, error = b"", f"speech failed: {exc}"
+            with self._cond:
+                self._busy = False
+                if audio:
+                    self.current = Spoken(seq, text, audio, _MIME.get(self.backend.format, "audio/wav"), t)
+                    self.last_error = None
+                else:
+                    self.last_error = error
+                    self.policy.retract(text)  # let it be said again on the next frame
+                self._cond.notify_all()
+
+    def render(self) -> bool:
+        """Show the current utterance (one audio element, keyed by its number); True when there is one."""
         import streamlit as st
 
-        d = result.decision
-        if d is None or self.unavailable:
+        if self.last_error:
+            st.caption(self.last_error)
+        cur = self.current
+        if cur is None:
             return False
-        utterance = self.policy.offer(d.message, d.severity, time.monotonic())
-        if utterance is None:
-            return False
-        try:
-            audio = self.backend.synthesize(utterance.text)
-        except Exception as exc:
-            st.caption(f"Speech failed: {exc}")
-            self.policy.retract(utterance.text)
-            return False
-        if not audio:
-            return False
-        st.audio(audio, format=_MIME.get(self.backend.format, "audio/wav"), autoplay=True)
-        st.caption(f"🔊 {utterance.text}")
-        self.last_spoken = utterance.text
+        with st.container(key=f"speech-{cur.seq}"):
+            st.audio(cur.audio, format=cur.mime, autoplay=True)
+            st.caption(f"🔊 #{cur.seq} {cur.text}")
         return True
+
+    def close(self) -> None:
+        with self._cond:
+            self._running = False
+            self._cond.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
