@@ -581,3 +581,38 @@ def test_browser_speech_retracts_a_failed_message():
         assert sp.offer(Decision(Action.FORWARD, "Path clear."), now=0.5)  # may be tried again at once
     finally:
         sp.close()
+
+
+# ------------------------------------------------------------------------------------------ the app script itself
+
+
+def _app_test():
+    pytest.importorskip("streamlit")
+    from streamlit.testing.v1 import AppTest
+
+    from conftest import REPO
+
+    at = AppTest.from_file(str(REPO / "src" / "clearway" / "web" / "app.py"), default_timeout=120)
+    at.run()
+    assert not at.exception, at.exception
+    return at
+
+
+def test_app_offers_models_only_as_a_choice():
+    """The sidebar had a free text field for the model (any server path); now a choice of the server's models."""
+    at = _app_test()
+    assert not [t for t in at.sidebar.text_input if "model" in t.label.lower()], "no free-text model path"
+    boxes = {s.label: s for s in at.sidebar.selectbox}
+    assert "Detector model" in boxes and "Depth model" in boxes
+    assert not any(str(o).startswith("/") for o in boxes["Detector model"].options)
+
+
+def test_app_refuses_a_huge_image_with_a_message(tmp_path):
+    """A 40000² PNG used to end in a traceback with source paths in the page."""
+    at = _app_test()
+    at.radio(key="mode").set_value("Upload").run()
+    at.file_uploader(key="upload").set_value(("huge.png", _png_header(40000, 40000), "image/png")).run()
+    assert not at.exception, at.exception[0].message if at.exception else ""
+    errors = " ".join(e.value for e in at.error)
+    assert "huge.png" in errors and "web.max_image_pixels" in errors
+    assert "Traceback" not in errors and "/src/" not in errors

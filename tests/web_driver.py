@@ -41,14 +41,14 @@ COUNTER_JS = """
   function decode(v) {
     const w = v.videoWidth, h = v.videoHeight;
     if (!w || !h) return null;
-    canvas.width = w; canvas.height = h;
-    g.drawImage(v, 0, 0, w, h);
     const n = 2 + 2 * S.bits, half = Math.max(1, Math.round(S.bw * w * 0.2));
-    const y = Math.round(S.yc * h);
+    const sx = Math.floor(S.x0 * w), sw = Math.ceil(n * S.bw * w), sy = Math.round(S.yc * h) - half;
+    canvas.width = sw; canvas.height = 2 * half;
+    g.drawImage(v, sx, sy, sw, 2 * half, 0, 0, sw, 2 * half);   // only the strip's row of blocks
     const bits = [];
     for (let i = 0; i < n; i++) {
-      const x = Math.round((S.x0 + (i + 0.5) * S.bw) * w);
-      const d = g.getImageData(x - half, y - half, 2 * half, 2 * half).data;
+      const x = Math.round((S.x0 + (i + 0.5) * S.bw) * w) - sx;
+      const d = g.getImageData(x - half, 0, 2 * half, 2 * half).data;
       let s = 0;
       for (let k = 0; k < d.length; k += 4) s += 0.299 * d[k] + 0.587 * d[k + 1] + 0.114 * d[k + 2];
       bits.push(s / (d.length / 4) > 110 ? 1 : 0);
@@ -60,6 +60,19 @@ COUNTER_JS = """
       value = value * 2 + bits[2 + i];
     }
     return value;
+  }
+  const bar = document.createElement('canvas');
+  const gb = bar.getContext('2d', {willReadFrequently: true});
+  function overlayColour(v) {            // mean colour of the text pixels in the decision bar (bottom 24 px)
+    const w = v.videoWidth, h = v.videoHeight, bh = Math.max(4, Math.round(24 * h / 360));
+    bar.width = Math.round(w / 2); bar.height = bh;
+    gb.drawImage(v, 0, h - bh, bar.width, bh, 0, 0, bar.width, bh);
+    const d = gb.getImageData(0, 0, bar.width, bh).data;
+    let r = 0, g = 0, b = 0, k = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      if (Math.max(d[i], d[i + 1], d[i + 2]) > 120) { r += d[i]; g += d[i + 1]; b += d[i + 2]; k++; }
+    }
+    return k ? [Math.round(r / k), Math.round(g / k), Math.round(b / k), k] : null;
   }
   function watch(v, onValue) {
     const step = () => {
@@ -102,7 +115,8 @@ COUNTER_JS = """
           const last = cw.remote.length ? cw.remote[cw.remote.length - 1] : null;
           if (last && last[0] === n) return;                   // the same processed frame repeated
           const tl = cw.local[n];
-          cw.remote.push([n, t, (tl !== undefined && t - tl >= 0 && t - tl < 10000) ? t - tl : null]);
+          cw.remote.push([n, t, (tl !== undefined && t - tl >= 0 && t - tl < 10000) ? t - tl : null,
+                          overlayColour(v)]);
         });
       }
       setTimeout(scan, 500);
@@ -157,6 +171,14 @@ def _counters(page) -> dict:
     return {}
 
 
+def _severity(page) -> str | None:
+    for t in _texts(page, '[data-testid="stCaptionContainer"]'):
+        m = re.match(r"severity (\w+)", t)
+        if m:
+            return m.group(1)
+    return None
+
+
 def _spoken(page) -> list[str]:
     return [t for t in _texts(page, '[data-testid="stCaptionContainer"]') if t.startswith("🔊")]
 
@@ -166,7 +188,8 @@ def _cw_state(page, full: bool = False) -> dict | None:
     for f in page.frames:
         try:
             st = f.evaluate("() => window.__cw && window.__cw.stream ? "
-                            f"{{remote: {remote}, localFrames: window.__cw.localFrames, "
+                            f"{{remote: {remote}, count: window.__cw.remote.length, "
+                            "localFrames: window.__cw.localFrames, "
                             "remoteFrames: window.__cw.remoteFrames, errors: window.__cw.errors} : null")
         except Exception:
             continue
@@ -191,7 +214,8 @@ def live(url: str, y4m: str, outdir: str, seconds: str) -> dict:
         t0 = time.monotonic()
         shot_at = t0 + min(20.0, duration / 2)
         while time.monotonic() - t0 < duration:
-            sample = {"t": round(time.monotonic() - t0, 2), "decision": _decision(page), **_counters(page),
+            sample = {"t": round(time.monotonic() - t0, 2), "decision": _decision(page),
+                      "severity": _severity(page), **_counters(page),
                       "spoken": _spoken(page), "stale": bool(_texts(page, "text=perception stale"))}
             sample.pop("caption", None)
             exc = _texts(page, EXCEPTION)
@@ -200,6 +224,8 @@ def live(url: str, y4m: str, outdir: str, seconds: str) -> dict:
             state = _cw_state(page)
             if state and state["remote"]:
                 sample["shown"] = state["remote"][-1][0]
+                sample["overlay"] = state["remote"][-1][3]
+                sample["count"] = state["count"]
             out["samples"].append(sample)
             if shot_at and time.monotonic() > shot_at:
                 page.screenshot(path=str(shots / "web_live.png"), full_page=True)
@@ -248,14 +274,6 @@ def upload(url: str, image: str, video: str, outdir: str) -> dict:
         rows.fill("6")
         rows.press("Enter")
         wait_text(page, "Grid 6×8", 60)
-        # a model path outside the server's allowed folders is refused without saying whether it exists
-        model = page.get_by_label("Detector model", exact=False)
-        model.fill("/etc/passwd")
-        model.press("Enter")
-        out["model_refused"] = wait_text(page, "not one of the models this server offers", 30)
-        out["model_refused_text"] = " | ".join(_texts(page, '[data-testid="stAlert"]'))[:500]
-        model.fill("")
-        model.press("Enter")
         # a video: progress while processing, then the annotated MP4 and the JSONL for download
         page.locator("input[type=file]").first.set_input_files(video)
         progress_seen = False

@@ -357,22 +357,9 @@ def _live_processor(slot: SessionSlot, config: Config, config_json: str, speech:
     return proc
 
 
-def live_panel(server: Server, ctx: Any, proc: Any, speech: BrowserSpeech) -> None:
-    """The live status, refreshed every ``web.refresh_s`` (a Streamlit fragment); errors become messages."""
-    try:
-        _live_panel(server, ctx, proc, speech)
-    except ClearwayError as exc:
-        st.error(str(exc))
-    except Exception as exc:
-        log.exception("clearway web: live panel")
-        st.error(f"Internal error ({type(exc).__name__}); the details are in the server log.")
-
-
-def _live_panel(server: Server, ctx: Any, proc: Any, speech: BrowserSpeech) -> None:
+def live_panel(server: Server, proc: Any, speech: BrowserSpeech) -> None:
+    """The live status: decision (or perception stale -> STOP), counters, grid and stage times."""
     server.sessions.slot(_session_id())  # this session is alive
-    if not ctx.state.playing:
-        st.info("Stopped.")
-        return
     view = proc.view(server.web.stale_after_s)
     if view.stale:
         speech.offer(view.decision)
@@ -381,12 +368,12 @@ def _live_panel(server: Server, ctx: Any, proc: Any, speech: BrowserSpeech) -> N
         st.write("Waiting for the first processed frame…")
     else:
         st.markdown(f"### Decision: {view.decision.action.value.upper()}: {view.decision.message}")
+        st.caption(f"severity {view.decision.severity.name.lower()} · rule {view.decision.rule or '-'}")
     age = "-" if view.age_s is None else f"{view.age_s:.1f} s"
     st.caption(f"processed {view.processed} · dropped {view.dropped} · failed {view.failed} · "
                f"{view.fps:.1f} FPS · last processed frame {age} ago")
     if view.last_error:
         st.warning(view.last_error)
-    speech.render()
     result = view.result
     if result is not None and result.grid is not None and not view.stale:
         st.markdown(f"**Grid {result.grid.rows}×{result.grid.cols}** (smoothed)")
@@ -422,7 +409,20 @@ def live_mode(server: Server, slot: SessionSlot, config: Config, config_json: st
     if not st.session_state.get("live_playing"):
         st.session_state["live_playing"] = True
         proc.restart_clock()  # staleness counts from START, not from when the page was opened
-    st.fragment(live_panel, run_every=server.web.refresh_s)(server, ctx, proc, speech)
+    # One script run refreshes the page while the stream plays (a state change of the component
+    # reruns the script and ends this loop). Not a fragment: streamlit-webrtc counts script runs and
+    # resets (stops) a stream whose component was not rendered in the previous run.
+    panel, voice = st.empty(), st.empty()
+    shown: int | None = -1
+    while ctx.state.playing:
+        with panel.container():
+            live_panel(server, proc, speech)
+        cur = speech.current
+        if (cur and cur.seq) != shown:  # a new utterance replaces the audio element (and plays)
+            with voice.container():
+                speech.render()
+            shown = cur and cur.seq
+        time.sleep(server.web.refresh_s)
 
 
 # ---------------------------------------------------------------------------------------------- page

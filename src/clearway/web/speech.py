@@ -6,9 +6,11 @@ every decision it is offered (in live mode: every processed frame, from the
 worker thread), synthesises each accepted message on its own thread (never in
 the frame loop nor the page script) and keeps the newest one as
 :attr:`BrowserSpeech.current`. The page shows that one utterance as a single
-autoplaying ``<audio>`` element inside a container keyed by the utterance's
-sequence number: a page refresh re-renders the same element (no replay, no
-duplicate element), a new utterance mounts a new one (it plays).
+autoplaying ``<audio>`` element whose ``alt`` text carries the utterance's
+sequence number. Streamlit derives an element's ID from its parameters, so the
+same message spoken again (after the repeat delay) is still a new element
+and never a ``StreamlitDuplicateElementId``; re-rendering the same utterance
+is skipped (no replay).
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ class BrowserSpeech:
         self._cond = threading.Condition()
         self._running = True
         self._thread: threading.Thread | None = None
+        self._rendered: int | None = None  # seq of the utterance the page shows
 
     @property
     def last_spoken(self) -> str | None:
@@ -127,18 +130,26 @@ class BrowserSpeech:
                 self._cond.notify_all()
 
     def render(self) -> bool:
-        """Show the current utterance (one audio element, keyed by its number); True when there is one."""
+        """Show the current utterance: an autoplaying audio element the first time, its caption always.
+
+        True when the audio element was drawn (a new utterance). An utterance already drawn is not
+        drawn again by a later call or script run, so it never replays.
+        """
         import streamlit as st
 
-        if self.last_error:
-            st.caption(self.last_error)
         cur = self.current
         if cur is None:
+            if self.last_error:
+                st.caption(self.last_error)
             return False
-        with st.container(key=f"speech-{cur.seq}"):
-            st.audio(cur.audio, format=cur.mime, autoplay=True)
-            st.caption(f"🔊 #{cur.seq} {cur.text}")
-        return True
+        new = cur.seq != self._rendered
+        self._rendered = cur.seq
+        if new:
+            st.audio(cur.audio, format=cur.mime, autoplay=True, alt=f"spoken guidance {cur.seq}: {cur.text}")
+        st.caption(f"🔊 #{cur.seq} {cur.text}")
+        if self.last_error:
+            st.caption(self.last_error)
+        return new
 
     def close(self) -> None:
         with self._cond:
