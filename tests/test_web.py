@@ -593,8 +593,10 @@ def _app_test():
     from conftest import REPO
 
     at = AppTest.from_file(str(REPO / "src" / "clearway" / "web" / "app.py"), default_timeout=120)
+    at.session_state["mode"] = "Upload"  # live mode needs a browser (streamlit-webrtc); upload does not
     at.run()
     assert not at.exception, at.exception
+    assert not at.error, [e.value for e in at.error]
     return at
 
 
@@ -610,7 +612,6 @@ def test_app_offers_models_only_as_a_choice():
 def test_app_refuses_a_huge_image_with_a_message(tmp_path):
     """A 40000² PNG used to end in a traceback with source paths in the page."""
     at = _app_test()
-    at.radio(key="mode").set_value("Upload").run()
     at.file_uploader(key="upload").set_value(("huge.png", _png_header(40000, 40000), "image/png")).run()
     assert not at.exception, at.exception[0].message if at.exception else ""
     errors = " ".join(e.value for e in at.error)
