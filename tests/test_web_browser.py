@@ -335,6 +335,7 @@ def analyse_live(seen: dict, expected: list[tuple[str, str]], n_frames: int, rep
         "stale_samples": f"{stale}/{len(samples)}",
         "spoken": len(events),
         "duration_s": LIVE_SECONDS,
+        "dtls": seen.get("dtls"),  # Chromium's transport stats: [dtlsState, tlsVersion] (FEFC = DTLS 1.3)
     }
     if len(lat) < 10:
         failures.append(f"only {len(lat)} latency samples from the processed video (counter unreadable?)")
@@ -354,7 +355,8 @@ def _write_docs(figures: dict, expected: list[tuple[str, str]]) -> None:
         "<!-- live-metrics:start (written by tests/test_web_browser.py with CLEARWAY_WEB_DOCS=1) -->",
         f"Measured {time.strftime('%Y-%m-%d')} on this project's 2-core machine ({platform.machine()}, shared with "
         f"other work), {chromium}, streamlit {streamlit.__version__}, aiortc {aiortc.__version__}, "
-        f"yolov8n_int8.onnx at 640×360, {LIVE_SECONDS:.0f} s of live mode:",
+        f"yolov8n_int8.onnx at 640×360, {LIVE_SECONDS:.0f} s of live mode (1-minute load average at the end "
+        f"{os.getloadavg()[0]:.1f} on 2 cores):",
         "",
         "| figure | value |",
         "|---|---|",
@@ -369,6 +371,8 @@ def _write_docs(figures: dict, expected: list[tuple[str, str]]) -> None:
         f"{figures['decision_agreement']} |",
         f"| samples in the perception-stale STOP state | {figures['stale_samples']} |",
         f"| spoken messages | {figures['spoken']} |",
+        f"| Chromium's DTLS transport at the end (`dtlsState`, `tlsVersion`; FEFC = DTLS 1.3, FEFD = 1.2) | "
+        f"{figures['dtls']} |",
         "",
         "Scenes and their decisions: " + "; ".join(f"{a} ({m})" for a, m in expected) + ".",
         "<!-- live-metrics:end -->",
