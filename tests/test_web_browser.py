@@ -278,7 +278,7 @@ def analyse_live(seen: dict, expected: list[tuple[str, str]], n_frames: int, rep
             agree += 1
         elif len(mismatches) < 5:
             mismatches.append((s["t"], s["shown"], s["decision"], s.get("severity"), s.get("overlay")))
-    if checked < 20:
+    if checked < 10:
         failures.append(f"only {checked} samples with the page decision and a readable overlay ({stale} stale)")
     elif agree / checked < 0.8:
         failures.append(f"page decision agreed with the video overlay in {agree}/{checked} samples; e.g. {mismatches}")

@@ -30,12 +30,12 @@ class H264Writer:
 
     def _open(self, w: int, h: int) -> None:
         av = require("av", "web", "H.264 video download")
-        self._container = av.open(str(self.path), mode="w")
+        self._container = av.open(str(self.path), mode="w", options={"movflags": "+faststart"})
         rate = Fraction(self.fps).limit_denominator(1001)
         self._stream = self._container.add_stream("libx264", rate=rate)
         self._stream.width, self._stream.height = w - w % 2, h - h % 2
         self._stream.pix_fmt = "yuv420p"
-        self._stream.options = {"crf": str(self.crf), "preset": "veryfast", "movflags": "+faststart"}
+        self._stream.options = {"crf": str(self.crf), "preset": "veryfast"}
 
     def write(self, image_bgr: np.ndarray) -> None:
         import av

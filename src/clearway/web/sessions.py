@@ -84,12 +84,15 @@ class SessionRegistry:
         clock: seconds, monotonic.
     """
 
+    SWEEP_EVERY_S = 30.0
+
     def __init__(self, max_sessions: int, idle_s: float, is_active: Callable[[str], bool] | None = None,
                  clock: Callable[[], float] = time.monotonic):
         self.max_sessions, self.idle_s = int(max_sessions), float(idle_s)
         self._is_active, self._clock = is_active, clock
         self._slots: dict[str, SessionSlot] = {}
         self._lock = threading.Lock()
+        self._last_sweep = float("-inf")
 
     def __len__(self) -> int:
         with self._lock:
@@ -100,9 +103,13 @@ class SessionRegistry:
         now = self._clock()
         with self._lock:
             slot = self._slots.get(session_id)
+            due = now - self._last_sweep > self.SWEEP_EVERY_S
             if slot is not None:
                 slot.last_seen = now
-                return slot
+        if slot is not None:
+            if due:
+                self.sweep()  # a closed tab's live worker and pipelines go within half a minute
+            return slot
         self.sweep()
         with self._lock:
             if len(self._slots) >= self.max_sessions:
@@ -115,6 +122,7 @@ class SessionRegistry:
         """Close the slots whose session ended or was idle too long; their ids."""
         now = self._clock()
         with self._lock:
+            self._last_sweep = now
             gone = [sid for sid, s in self._slots.items()
                     if now - s.last_seen > self.idle_s or (self._is_active is not None and not self._is_active(sid))]
             slots = [self._slots.pop(sid) for sid in gone]
