@@ -227,7 +227,8 @@ def live(url: str, y4m: str, outdir: str, seconds: str) -> dict:
                 sample["overlay"] = state["remote"][-1][3]
                 sample["count"] = state["count"]
             out["samples"].append(sample)
-            if shot_at and time.monotonic() > shot_at:
+            fresh = sample["decision"] and not sample["stale"] and "Perception lost" not in sample["decision"]
+            if shot_at and time.monotonic() > shot_at and (fresh or time.monotonic() > shot_at + 25):
                 page.screenshot(path=str(shots / "web_live.png"), full_page=True)
                 shot_at = None
             time.sleep(0.5)

@@ -363,7 +363,7 @@ def live_panel(server: Server, proc: Any, speech: BrowserSpeech) -> None:
     view = proc.view(server.web.stale_after_s)
     if view.stale:
         speech.offer(view.decision)
-        st.error(f"perception stale → STOP ({view.reason})")
+        st.error(f"perception stale → STOP ({view.reason.removeprefix('perception stale: ')})")
     if view.decision is None:
         st.write("Waiting for the first processed frame…")
     else:
