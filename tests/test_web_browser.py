@@ -432,7 +432,7 @@ def test_upload_mode_in_chromium(netns, tmp_path):
     shots = _shots(tmp_path)
     app = App(netns, tmp_path, [f"detector.model={model}"])
     try:
-        seen = app.drive("upload", app.url, str(image), str(video), str(shots), timeout=420)
+        seen = app.drive("upload", app.url, str(image), str(video), str(shots), str(tmp_path), timeout=420)
     finally:
         left = app.stop()
     print(json.dumps(seen, indent=1))

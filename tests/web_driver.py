@@ -2,7 +2,7 @@
 
 Usage:
     python web_driver.py live URL Y4M OUTDIR SECONDS   -> one JSON line of timed observations
-    python web_driver.py upload URL IMAGE VIDEO OUTDIR -> one JSON line of observations
+    python web_driver.py upload URL IMAGE VIDEO OUTDIR [DOWNLOADS] -> one JSON line of observations
 
 Live mode: Chromium's fake camera plays a Y4M whose frames carry a frame counter (a strip of
 black/white blocks, see :func:`counter_js`). A script injected into every frame wraps
@@ -143,7 +143,7 @@ def _launch(p, y4m: str | None = None):
     if y4m:
         args.append(f"--use-file-for-fake-video-capture={y4m}")
     browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=args)
-    ctx = browser.new_context(permissions=["camera"], viewport={"width": 1400, "height": 1000},
+    ctx = browser.new_context(permissions=["camera"], viewport={"width": 1400, "height": 1500},
                               accept_downloads=True)
     ctx.add_init_script(COUNTER_JS)
     return browser, ctx
@@ -248,9 +248,10 @@ def live(url: str, y4m: str, outdir: str, seconds: str) -> dict:
     return out
 
 
-def upload(url: str, image: str, video: str, outdir: str) -> dict:
+def upload(url: str, image: str, video: str, outdir: str, downloads: str | None = None) -> dict:
     out: dict = {"exceptions": []}
     shots = Path(outdir)
+    saved = Path(downloads or outdir)
     with sync_playwright() as p:
         browser, ctx = _launch(p)
         page = ctx.new_page()
@@ -292,7 +293,7 @@ def upload(url: str, image: str, video: str, outdir: str) -> dict:
             try:
                 with page.expect_download(timeout=30000) as info:
                     page.get_by_text(label).first.click()
-                path = shots / f"download.{key}"
+                path = saved / f"download.{key}"
                 info.value.save_as(str(path))
                 out[f"download_{key}"] = str(path)
             except Exception as exc:
