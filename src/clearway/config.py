@@ -316,9 +316,9 @@ class Config(_Section):
     reasoning: ReasoningConfig = Field(default_factory=ReasoningConfig)
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     speech: SpeechConfig = Field(default_factory=SpeechConfig)
+    web: WebConfig = Field(default_factory=WebConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
     pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
-    web: WebConfig = Field(default_factory=WebConfig)
 
     @model_validator(mode="after")
     def _check(self) -> Config:
