@@ -259,7 +259,9 @@ def test_sigterm_finalises_video_and_log(tmp_path):
 
 def test_python_api_parity(tmp_path):
     path = write_avi(tmp_path / "v.avi", 6)
-    cfg = load_config(overrides={"source": {"target_width": 80}, "output": {"jsonl": str(tmp_path / "o.jsonl")}})
+    # no perception stage: only allowed without reasoning (a deciding pipeline that cannot see is refused)
+    cfg = load_config(overrides={"source": {"target_width": 80}, "output": {"jsonl": str(tmp_path / "o.jsonl")},
+                                 "reasoning": {"enabled": False}})
     summary = run(path, cfg)
     assert summary.frames == 6 and summary.stage_ms["outputs"] >= 0
     frames = [r for r in records(tmp_path / "o.jsonl") if r["kind"] == "frame"]

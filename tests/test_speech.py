@@ -309,6 +309,7 @@ def test_pipeline_with_reasoning_and_speech_stages():
     cfg = load_config(overrides={
         "speech": {"enabled": True, "backend": "none"},
         "grid": {"enabled": False},  # no grid proposal: the engine's own center_unknown rule decides
+        "health": {"enabled": False},  # blank synthetic frames: the frame-health check would say "camera blocked"
         "pipeline": {"extra_stages": [{"group": "perception", "factory": "test_speech:build_fake_detector"}]},
     })
     with Pipeline.from_config(cfg) as pipe:

@@ -67,7 +67,7 @@ def test_distance_below_safe_distance_warns_without_tracking():
     mon = CollisionMonitor(CollisionConfig(speed_mps=13.89))  # d_safe 29.97 m, caution below 44.96 m
     dets = Detections([[0, 0, 5, 5]] * 4, [0.9] * 4, [2] * 4, {2: "car"}, distance_m=[20.0, 40.0, 60.0, np.nan])
     ws = mon.update(dets, 0.0)
-    assert [w.level for w in ws] == [W, C, S, S]  # untracked: raw level at once
+    assert [w.level for w in ws] == [W, C, S, C]  # untracked: raw level at once; unknown distance is never safe
     assert ws[3].distance_m is None and "distance unknown" in ws[3].message
     # a per-frame speed input overrides the configured one
     assert mon.update(dets, 0.1, speed_mps=0.0)[0].level is S

@@ -63,4 +63,15 @@ def build_pipeline(config: Config | None = None) -> Pipeline:
         if not isinstance(stage, Stage):
             raise ConfigError(f"{extra.factory} did not return a stage (needs .name and __call__)")
         groups[extra.group].append(stage)
-    return Pipeline(**groups, concurrent=config.pipeline.concurrent, config=config)
+    from .health import build as build_health
+    from .startup import check_perception
+
+    try:
+        check_perception(groups["perception"], config)  # refuse a pipeline that cannot see obstacles
+    except BaseException:
+        for stage in (s for g in groups.values() for s in g):
+            close = getattr(stage, "close", None)
+            if callable(close):
+                close()
+        raise
+    return Pipeline(**groups, concurrent=config.pipeline.concurrent, config=config, health=build_health(config))

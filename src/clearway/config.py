@@ -34,13 +34,16 @@ class _Section(BaseModel):
 class SourceConfig(_Section):
     """How frames are read (see ``clearway.io.sources``)."""
 
-    target_width: int | None = Field(640, ge=16, description="resize to this width (bicubic, keeps aspect)")
+    target_width: int | None = Field(640, ge=16, le=8192, description="resize to this width (bicubic, keeps aspect)")
     skip: int = Field(1, ge=1, description="process every n-th frame")
     grayscale: bool = False
     stereo_layout: Literal["none", "pair", "side_by_side"] = "none"
     reopen: bool = Field(True, description="reopen a live source that fails, with backoff")
     reopen_max_backoff_s: float = Field(5.0, gt=0)
     prefetch: int = Field(4, ge=0, le=64, description="file sources: frames decoded ahead on a reader thread")
+    max_pixels: int = Field(
+        40_000_000, ge=1, le=1 << 30,
+        description="refuse images/videos larger than this many pixels, read from the file header before decoding")
 
     @field_validator("target_width", mode="before")
     @classmethod
@@ -60,13 +63,13 @@ class DetectorConfig(_Section):
     labels: str | None = Field(None, description="label file; default from the registry or model metadata")
     conf: float = Field(0.25, ge=0, le=1)
     iou: float = Field(0.45, ge=0, le=1)
-    max_det: int = Field(300, ge=1)
+    max_det: int = Field(300, ge=1, le=10000)
     classes: list[str] | None = Field(None, description="allow-list of class names; None = all")
     class_map: dict[str, str] = Field(default_factory=dict, description="rename classes, e.g. {truck = 'car'}")
     dilate: float = Field(0.0, ge=0, le=1, description="grow boxes by this fraction (seed 003 alpha = 0.1)")
     grayscale: bool = False
-    input_size: int | None = Field(None, ge=32)
-    threads: int | None = Field(None, ge=1)
+    input_size: int | None = Field(None, ge=32, le=4096)
+    threads: int | None = Field(None, ge=1, le=256)
     providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"])
     delegate: str | None = Field(None, description="path of a LiteRT external delegate .so")
     delegate_options: dict[str, str] = Field(default_factory=dict)
@@ -89,7 +92,7 @@ class DepthConfig(_Section):
     passes: int = Field(1, ge=1, le=5, description="stochastic passes for uncertainty (seed 003 N = 1-5)")
     uncertainty: Literal["auto", "mc_dropout", "tta"] = "auto"
     dropout_ratio: float | None = Field(None, ge=0, lt=1, description="MC-dropout rate; None = the model's own")
-    threads: int | None = Field(None, ge=1)
+    threads: int | None = Field(None, ge=1, le=256)
 
 
 class StereoConfig(_Section):
@@ -104,8 +107,8 @@ class StereoConfig(_Section):
     max_row_offset_px: float = Field(2.0, gt=0, description="median |dy| of matches above this = not rectified")
     mode: Literal["sgbm", "3way", "hh", "hh4"] = "sgbm"
     min_disparity: int = 0
-    num_disparities: int = Field(64, ge=16, multiple_of=16)
-    block_size: int = Field(5, ge=1)
+    num_disparities: int = Field(64, ge=16, le=1024, multiple_of=16)
+    block_size: int = Field(5, ge=1, le=51)
     p1: int | None = Field(None, description="default 8*3*block_size^2")
     p2: int | None = Field(None, description="default 32*3*block_size^2")
     uniqueness_ratio: int = Field(10, ge=0)
@@ -173,7 +176,7 @@ class GridConfig(_Section):
     dense_mode: Literal["share", "mean"] = "share"
     dense_share: float = Field(0.1, ge=0, le=1)
     max_range_m: float | None = Field(None, gt=0, description="only obstacles nearer than this are marked")
-    smoothing_n: int = Field(5, ge=1, description="majority-vote window (seed 000 N = 5)")
+    smoothing_n: int = Field(5, ge=1, le=300, description="majority-vote window (seed 000 N = 5; 300 = 10 s at 30 fps)")
     direction: bool = True
     direction_rows: int | None = Field(None, ge=1, le=64, description="near-field rows; None = ceil(rows/2)")
     direction_corridor: int | None = Field(None, ge=1, le=64, description="corridor width; None = round(cols/4)")
@@ -272,6 +275,27 @@ class OutputConfig(_Section):
     video_codec: str = Field("mp4v", min_length=4, max_length=4, description="FourCC of the annotated video")
 
 
+class HealthConfig(_Section):
+    """Frame health before perception (see ``clearway.health`` and ``docs/reliability.md``).
+
+    Statistics are taken on a grey thumbnail ``thumb_width`` pixels wide (luma 0-255). An unusable
+    frame ("camera blocked / unusable") makes the decision STOP with the reason. The defaults sit far
+    outside the real footage in ``../shared/data`` (walk video, KITTI, highway, COCO, Middlebury: p99
+    luma >= 172, p1 <= 115, std >= 25, Laplacian variance >= 300) and catch a covered lens on its
+    first frame.
+    """
+
+    enabled: bool = Field(True, description="check every frame (and each camera of a stereo pair)")
+    thumb_width: int = Field(160, ge=16, le=1024, description="width of the grey thumbnail the checks use, px")
+    black_p99: float = Field(40.0, ge=0, le=255, description="black / covered: 99th-percentile luma below this")
+    white_p1: float = Field(220.0, ge=0, le=255, description="white / blinded: 1st-percentile luma above this")
+    min_contrast: float = Field(8.0, ge=0, description="no contrast: luma standard deviation below this")
+    min_sharpness: float = Field(
+        20.0, ge=0, description="no detail (covered, smeared, out of focus): Laplacian variance below this")
+    min_size_px: int = Field(32, ge=2, le=4096, description="a decoded frame narrower or lower than this is unusable")
+    frozen_s: float = Field(1.0, gt=0, description="live sources: identical frames for this long = frozen camera")
+
+
 class StageSpec(_Section):
     """A user stage plugged in by import path ``package.module:factory``."""
 
@@ -284,6 +308,9 @@ class PipelineConfig(_Section):
     concurrent: bool = Field(True, description="run detection and depth concurrently")
     stale_after_s: float = Field(1.0, gt=0, description="safe stop when perception is older than this")
     max_frames: int | None = Field(None, ge=1, description="stop the run after this many processed frames")
+    allow_blind: bool = Field(
+        False, description="start even when the perception stages cannot see obstacles (e.g. a face-only "
+        "detector); without it such a pipeline is refused at start-up")
     extra_stages: list[StageSpec] = Field(default_factory=list)
 
 
@@ -301,6 +328,7 @@ class Config(_Section):
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     speech: SpeechConfig = Field(default_factory=SpeechConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    health: HealthConfig = Field(default_factory=HealthConfig)
     pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
 
     @model_validator(mode="after")

@@ -9,10 +9,14 @@ Perception stages (detector, monocular depth, stereo disparity) are
 independent of each other and run concurrently on a thread pool (ONNX Runtime
 and LiteRT release the GIL while they infer). The other groups run in order.
 
-Fail-safe: an exception in a stage is recorded as a
-:class:`~clearway.types.StageError` on that frame and the frame goes on. When a
-perception stage failed, or no decision could be made, the decision becomes
-:meth:`Decision.safe_stop`.
+Fail-safe (``docs/reliability.md``): every frame is checked by the frame-health monitor
+(``clearway.health``) before perception; an unusable camera image makes the decision STOP
+(rule ``camera_blocked``). An exception in a stage, or NaN/infinite numbers in what it produced
+(``clearway.numeric``), is recorded as a :class:`~clearway.types.StageError` on that frame and
+the frame goes on; when any perception, mapping or reasoning stage failed, or no decision could
+be made, the decision becomes :meth:`Decision.safe_stop` naming the failed stage(s). An unusable
+right camera takes stereo down: distances fall back to monocular depth when it runs, else an
+object in the path is a STOP (rule ``stereo_down``) and nothing is FORWARD.
 """
 
 from __future__ import annotations
@@ -23,9 +27,13 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import Any, Protocol, runtime_checkable
 
-from .types import Decision, Frame, FrameResult, StageError
+from .numeric import NumericError, check_changed, check_field, snapshot
+from .types import Action, Decision, Frame, FrameResult, Severity, StageError
 
 GROUPS = ("perception", "mapping", "reasoning", "outputs")
+GUIDANCE_GROUPS = ("perception", "mapping", "reasoning")
+"""Groups whose failure on a frame makes that frame's decision the safe STOP."""
+_FIELD_OWNER = {"detections": "detector", "score_map": "detector", "depth": "depth", "disparity": "stereo"}
 
 
 @runtime_checkable
@@ -80,6 +88,7 @@ class Pipeline:
         *,
         concurrent: bool = True,
         config: Any = None,
+        health: Any = None,
     ):
         self.groups: dict[str, list[Stage]] = {
             "perception": list(perception),
@@ -88,6 +97,7 @@ class Pipeline:
             "outputs": list(outputs),
         }
         self.config = config
+        self.health = health  # a clearway.health.FrameHealthMonitor, or None (no frame checks)
         self.concurrent = concurrent and len(self.groups["perception"]) > 1
         self._pool = (
             ThreadPoolExecutor(max_workers=len(self.groups["perception"]), thread_name_prefix="clearway-perception")
@@ -116,39 +126,78 @@ class Pipeline:
     # ------------------------------------------------------------------ running
 
     @staticmethod
-    def _run_stage(stage: Stage, result: FrameResult) -> StageError | None:
+    def _run_stage(stage: Stage, result: FrameResult, check: bool = False) -> StageError | None:
         t0 = time.perf_counter()
+        before = snapshot(result) if check else None
         try:
             stage(result)
+            if before is not None:
+                check_changed(result, before)  # NaN / inf in what the stage produced is its error
             return None
         except Exception as exc:
             return StageError(stage.name, type(exc).__name__, str(exc) or repr(exc))
         finally:
             result.timings[stage.name] = result.timings.get(stage.name, 0.0) + (time.perf_counter() - t0) * 1e3
 
+    def _check_perception(self, result: FrameResult, before: dict[str, Any], failed: set[str]) -> list[StageError]:
+        """Numeric checks of what the (concurrent) perception stages filled, each blamed on its owner."""
+        names = {s.name for s in self.groups["perception"]}
+        errors = []
+        for field, ident in before.items():
+            if snapshot(result)[field] == ident:
+                continue
+            try:
+                check_field(result, field)
+            except NumericError as exc:
+                setattr(result, field, None)
+                owner = _FIELD_OWNER.get(field)
+                owner = owner if owner in names else "perception"
+                if owner not in failed:
+                    errors.append(StageError(owner, type(exc).__name__, str(exc)))
+        return errors
+
     def process(self, frame: Frame) -> FrameResult:
         """Run every stage on one frame and return its :class:`FrameResult`."""
         result = FrameResult(frame=frame)
         t0 = time.perf_counter()
+        blocked = None
+        if self.health is not None:
+            with timer(result, "health"):
+                health = self.health.check(frame)
+            result.extras["health"] = health
+            if not health["ok"]:
+                blocked = health["left"]["reason"]
+            elif health["right"] is not None and not health["right"]["ok"]:
+                result.extras["stereo_down"] = f"right camera: {health['right']['reason']}"
         perception = self.groups["perception"]
+        before = snapshot(result)
         if self._pool is not None:
             errors = list(self._pool.map(lambda s: self._run_stage(s, result), perception))
         else:
             errors = [self._run_stage(s, result) for s in perception]
         result.errors.extend(e for e in errors if e is not None)
-        perception_failed = bool(result.errors)
+        result.errors.extend(self._check_perception(result, before, {e.stage for e in result.errors}))
+        failed_groups = {"perception": list(result.errors)}
 
         for group in ("mapping", "reasoning"):
+            failed_groups[group] = []
             for stage in self.groups[group]:
-                err = self._run_stage(stage, result)
+                err = self._run_stage(stage, result, check=True)
                 if err is not None:
                     result.errors.append(err)
+                    failed_groups[group].append(err)
 
-        if perception_failed:
-            failed = ", ".join(f"{e.stage}: {e.message}" for e in result.errors)
-            result.decision = Decision.safe_stop(f"perception failed ({failed})")
+        failed = [(g, e) for g in GUIDANCE_GROUPS for e in failed_groups[g]]
+        if blocked is not None:
+            result.decision = camera_blocked(blocked)
+        elif failed:
+            why = "; ".join(f"{g} failed ({e.stage}: {e.message})" for g, e in failed)
+            result.decision = Decision.safe_stop(why)
+            result.extras["failed_stages"] = [e.stage for _, e in failed]
         elif result.decision is None and (self.groups["reasoning"] or result.errors):
             result.decision = Decision.safe_stop("no decision was made on this frame", rule="no_decision")
+        elif "stereo_down" in result.extras and result.decision is not None:
+            result.decision = stereo_down(result, self.config)
 
         for stage in self.groups["outputs"]:
             err = self._run_stage(stage, result)
@@ -168,6 +217,8 @@ class Pipeline:
 
     def reset(self) -> None:
         """Forget temporal state (smoothing buffers, tracks, speech history), e.g. on a source change."""
+        if self.health is not None:
+            self.health.reset()
         for s in self.stages:
             reset = getattr(s, "reset", None)
             if callable(reset):
@@ -188,3 +239,48 @@ class Pipeline:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# --------------------------------------------------------------------------- safe decisions
+
+
+def camera_blocked(reason: str) -> Decision:
+    """The decision for a frame whose (left) camera image is unusable (``clearway.health``)."""
+    return Decision(Action.STOP, "Stop. Camera blocked.", (f"camera blocked / unusable: {reason}",),
+                    Severity.CRITICAL, "camera_blocked")
+
+
+def stereo_down(result: FrameResult, config: Any = None) -> Decision:
+    """The decision when the right camera is unusable (stereo down) and the left one still sees.
+
+    With monocular depth on the frame (``result.depth`` not from stereo) the decision stands: distances
+    come from it. Without, an object in the path (reasoning's Center zone) is a STOP with the reason,
+    and FORWARD becomes CAUTION: nothing can be judged near or far.
+    """
+    decision = result.decision
+    why = result.extras.get("stereo_down", "right camera unusable")
+    if result.depth is not None and result.depth.source != "stereo":
+        return Decision(decision.action, decision.message, (*decision.reasons, f"stereo down ({why}): "
+                        "distances from monocular depth"), decision.severity, decision.rule)
+    dets = result.detections
+    in_path: list[int] = []
+    if dets is not None and len(dets):
+        zones = dets.data.get("zone")
+        if zones is None:
+            left, right = 0.33, 0.66
+            cfg = getattr(config, "reasoning", None)
+            if cfg is not None:
+                left, right = cfg.zone_left, cfg.zone_right
+            cx = dets.center[:, 0] / max(result.frame.width, 1)
+            in_path = [i for i, x in enumerate(cx) if left <= x <= right]
+        else:
+            in_path = [i for i, z in enumerate(zones) if str(z) == "center"]
+    if in_path:
+        names = dets.class_name
+        objs = ", ".join(f"{names[i]} #{i}" for i in in_path)
+        return Decision(Action.STOP, "Stop. Distance unknown.", (f"stereo down ({why}); distance unknown for "
+                        f"{objs} in the path", *decision.reasons), Severity.CRITICAL, "stereo_down")
+    if decision.action is Action.FORWARD:
+        return Decision(Action.CAUTION, "Caution. Distance unknown.", (f"stereo down ({why})", *decision.reasons),
+                        Severity.ADVISORY, "stereo_down")
+    return decision

@@ -76,6 +76,9 @@ class Frame:
         timestamp: seconds; media time for files, ``time.monotonic()`` for live sources.
         right: optional right image of a rectified stereo pair, same shape as ``image``.
         source: free-form name of the source (path, URL, camera index).
+        raw_size: ``(width, height)`` in pixels as decoded, before any resizing (``None`` = unknown).
+        decode_error: what the decoder reported for a damaged input (e.g. a truncated JPEG), else ``None``.
+        live: the frame comes from a live source (camera, stream); enables the frozen-frame check.
     """
 
     image: np.ndarray
@@ -83,6 +86,9 @@ class Frame:
     timestamp: float = 0.0
     right: np.ndarray | None = None
     source: str = ""
+    raw_size: tuple[int, int] | None = None
+    decode_error: str | None = None
+    live: bool = False
 
     def __post_init__(self) -> None:
         self.image = validate_image(self.image, "image")

@@ -9,6 +9,9 @@ import click
 
 from .common import config_options, handle_errors, load_cli_config
 
+DEFAULT_PRESET = "desktop"
+"""The preset ``clearway run SOURCE`` uses when neither ``--preset`` nor ``--config`` is given."""
+
 
 def _grid(value: str | None) -> tuple[int, int] | None:
     if value is None:
@@ -82,13 +85,50 @@ def command(source: str, right: str | None, config_path: str | None, preset: str
             video: str | None, jsonl: str | None, udp: str | None, serial: str | None, show: bool,
             max_frames: int | None, progress: bool, quiet: bool) -> None:
     """Run the pipeline on SOURCE: a camera index, video file, image folder or glob, stream URL
-    or GStreamer pipeline. Everything (outputs, source, model) is checked before the first frame."""
+    or GStreamer pipeline. Everything (outputs, source, model) is checked before the first frame.
+    Without --preset and --config the desktop preset runs."""
     from ..io.runner import run
+
+    if preset is None and config_path is None:
+        preset = DEFAULT_PRESET
 
     extra = cli_overrides(right=right, model=model, grid=grid, smoothing=smoothing, depth=depth,
                           calibration=calibration, speech=speech, speed=speed, video=video, jsonl=jsonl,
                           udp=udp, serial=serial, show=show)
     cfg = load_cli_config(config_path, preset, overrides, extra)
-    summary = run(source, cfg, right=right, max_frames=max_frames, progress=progress)
+    health = HealthCounter()
+    summary = run(source, cfg, right=right, max_frames=max_frames, progress=progress, on_result=health)
     if not quiet:
         click.echo(summary.format())
+        line = health.format()
+        if line:
+            click.echo(line)
+
+
+class HealthCounter:
+    """Counts the frames the frame-health check found unusable (``extras["health"]``), by kind."""
+
+    def __init__(self) -> None:
+        self.frames = 0
+        self.counts: dict[str, int] = {}
+
+    def __call__(self, result: Any) -> None:
+        health = result.extras.get("health")
+        if health is None:
+            return
+        self.frames += 1
+        if not health["ok"]:
+            kind = health["left"]["kind"]
+            self.counts[kind] = self.counts.get(kind, 0) + 1
+        right = health.get("right")
+        if right is not None and not right["ok"]:
+            key = f"right camera {right['kind']}"
+            self.counts[key] = self.counts.get(key, 0) + 1
+
+    def format(self) -> str:
+        """``"frame health: 12 of 90 frames unusable (black 12)"``, or "" when nothing was checked."""
+        if not self.frames:
+            return ""
+        left = sum(v for k, v in self.counts.items() if not k.startswith("right"))
+        detail = ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items()))
+        return f"frame health: {left} of {self.frames} frames unusable" + (f" ({detail})" if detail else "")

@@ -11,6 +11,7 @@ from typing import Any
 
 from ..config import Config, DetectorConfig
 from ..errors import ConfigError
+from ..numeric import check_outputs
 from ..pipeline import timer
 from ..types import FrameResult
 from .base import Detector
@@ -31,6 +32,7 @@ class DetectorStage:
             prepared = det.preprocess(result.frame.image)
         with timer(result, "detector.inference"):
             outputs = det.infer(prepared.inputs)
+        check_outputs(outputs, "detector")  # a NaN output must not read as "no objects"
         with timer(result, "detector.postprocess"):
             dets = det.postprocess(outputs, prepared)
         if self.tracker is not None:

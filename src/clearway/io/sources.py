@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import SourceError
 from ..types import Frame
+from .decode import DEFAULT_MAX_PIXELS, check_pixels, decode_image
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp")
@@ -103,11 +104,17 @@ def split_side_by_side(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ImageSequenceReader:
-    """Reads a sorted list of image files like a video; an unreadable file raises :class:`SourceError`."""
+    """Reads a sorted list of image files like a video; an unreadable file raises :class:`SourceError`.
 
-    def __init__(self, paths: list[Path], fps: float = 30.0):
+    Sizes are checked against ``max_pixels`` from the file header before decoding; ``damage`` holds
+    what the decoder silently filled in for the last image (a truncated JPEG/PNG), else ``None``.
+    """
+
+    def __init__(self, paths: list[Path], fps: float = 30.0, max_pixels: int = DEFAULT_MAX_PIXELS):
         self.paths = paths
         self.fps = fps
+        self.max_pixels = max_pixels
+        self.damage: str | None = None
         self._i = 0
 
     @property
@@ -121,9 +128,8 @@ class ImageSequenceReader:
             return False, None
         path = self.paths[self._i]
         self._i += 1
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if image is None:
-            raise SourceError(f"cannot decode image {path}")
+        self.damage = None
+        image, self.damage = decode_image(path, self.max_pixels, cv2.IMREAD_COLOR)
         return True, image
 
     def release(self) -> None:
@@ -222,7 +228,22 @@ def _check_reachable(url: str, timeout_s: float = 2.0) -> None:
         raise SourceError(f"stream {url} is unreachable ({parsed.hostname}:{port}: {exc})") from None
 
 
-def reader_factory(spec: SourceSpec, open_timeout_s: float = 5.0) -> Callable[[], Reader]:
+def _check_capture_size(cap: Any, name: str, max_pixels: int) -> None:
+    """Refuse a video/camera whose frame size (from the container / driver) exceeds ``max_pixels``."""
+    try:
+        w, h = int(cap.get(3)), int(cap.get(4))  # CAP_PROP_FRAME_WIDTH / HEIGHT
+    except Exception:
+        return
+    if w > 0 and h > 0:
+        try:
+            check_pixels((w, h), max_pixels, name)
+        except SourceError:
+            cap.release()
+            raise
+
+
+def reader_factory(spec: SourceSpec, open_timeout_s: float = 5.0,
+                   max_pixels: int = DEFAULT_MAX_PIXELS) -> Callable[[], Reader]:
     """A function that opens a fresh reader for ``spec`` (called again to reopen a live source)."""
     import cv2
 
@@ -230,6 +251,7 @@ def reader_factory(spec: SourceSpec, open_timeout_s: float = 5.0) -> Callable[[]
         cap = _capture(str(spec.target), open_timeout_ms=int(open_timeout_s * 1e3))
         if not cap.isOpened():
             raise SourceError(f"cannot open {spec.target} as a video (not a video file, or an unsupported codec)")
+        _check_capture_size(cap, f"video {spec.target}", max_pixels)
         return cap
 
     def open_camera() -> Reader:
@@ -254,7 +276,7 @@ def reader_factory(spec: SourceSpec, open_timeout_s: float = 5.0) -> Callable[[]
         return cap
 
     def open_images() -> Reader:
-        return ImageSequenceReader(list(spec.target))
+        return ImageSequenceReader(list(spec.target), max_pixels=max_pixels)
 
     return {"video": open_video, "camera": open_camera, "stream": open_stream,
             "gstreamer": open_gstreamer, "images": open_images}[spec.kind]
@@ -341,20 +363,28 @@ class Source:
             return None
         return (self.frame_count + self.skip - 1) // self.skip
 
-    def _make_frame(self, index: int, timestamp: float, raw: Any) -> Frame:
+    def _damage(self) -> str | None:
+        reader = self._reader
+        if isinstance(reader, PairReader):
+            reader = reader.left
+        return getattr(reader, "damage", None)
+
+    def _make_frame(self, index: int, timestamp: float, raw: Any, damage: str | None = None) -> Frame:
         if isinstance(raw, tuple):
             left, right = raw
         elif self.stereo_layout == "side_by_side":
             left, right = split_side_by_side(raw)
         else:
             left, right = raw, None
+        raw_size = None if left is None else (int(left.shape[1]), int(left.shape[0]))
         left = resize_to_width(left, self.target_width)
         if right is not None:
             right = resize_to_width(right, self.target_width)
         if self.grayscale:
             left = to_gray(left)
             right = None if right is None else to_gray(right)
-        return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name)
+        return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name, raw_size=raw_size,
+                     decode_error=damage, live=self.live)
 
     def frames(self) -> Iterator[Frame]:
         """Yield frames until the source ends or :meth:`close` is called.
@@ -433,7 +463,7 @@ class Source:
                 self.stats.skipped += 1
                 index += 1
                 continue
-            frame = self._make_frame(index, index / self.fps, raw)
+            frame = self._make_frame(index, index / self.fps, raw, self._damage())
             index += 1
             self.stats.yielded += 1
             yield frame
@@ -580,7 +610,8 @@ def open_source(spec: str | int | os.PathLike[str], config: Any = None, *, right
         right_spec = parse_spec(right)
         if right_spec.live != left.live:
             raise SourceError("a stereo pair needs two files or two live sources, not one of each")
-        open_l, open_r = reader_factory(left), reader_factory(right_spec)
+        open_l = reader_factory(left, max_pixels=cfg.max_pixels)
+        open_r = reader_factory(right_spec, max_pixels=cfg.max_pixels)
 
         def open_reader() -> Reader:
             reader_l = open_l()
@@ -594,7 +625,7 @@ def open_source(spec: str | int | os.PathLike[str], config: Any = None, *, right
     else:
         if layout == "pair":
             raise SourceError("source.stereo_layout = 'pair' needs a right source (--right)")
-        open_reader, name, live = reader_factory(left), left.name, left.live
+        open_reader, name, live = reader_factory(left, max_pixels=cfg.max_pixels), left.name, left.live
     source = Source(open_reader, live=live, name=name, target_width=cfg.target_width, skip=cfg.skip,
                     grayscale=cfg.grayscale, stereo_layout=layout, reopen=cfg.reopen,
                     max_backoff_s=cfg.reopen_max_backoff_s, prefetch=cfg.prefetch, on_event=on_event)
@@ -617,15 +648,28 @@ def _min_count(pair: PairReader) -> int | None:
 
 
 def _probe_first_frame(source: Source, open_reader: Callable[[], Reader]) -> None:
-    """Read one frame of a file to catch undecodable files, then rewind by reopening."""
+    """Read the first decodable frame of a file to catch undecodable files, then rewind by reopening.
+
+    In an image folder a bad file is skipped here as it is later in the run (recorded as a
+    ``source_error``): the folder is refused only when no file in it decodes.
+    """
     reader = source._reader
-    try:
-        ok, raw = reader.read()
-    except SourceError:
-        ok, raw = False, None
+    errors: list[str] = []
+    ok, raw = False, None
+    while True:
+        try:
+            ok, raw = reader.read()
+            break
+        except SourceError as exc:
+            errors.append(str(exc))
+            if not isinstance(reader, ImageSequenceReader) and not (
+                    isinstance(reader, PairReader) and isinstance(reader.left, ImageSequenceReader)):
+                break
     if not ok or raw is None:
         source.close()
-        raise SourceError(f"cannot read a frame from {source.name} (not a video or image, or an unsupported codec)")
+        why = f": {errors[0]}" + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else "") if errors else ""
+        raise SourceError(f"cannot read a frame from {source.name} (not a video or image, or an unsupported "
+                          f"codec){why}")
     if isinstance(raw, tuple) and raw[0].shape[:2] != raw[1].shape[:2]:
         source.close()
         raise SourceError(f"stereo pair {source.name}: left {raw[0].shape[1]}x{raw[0].shape[0]} and right "

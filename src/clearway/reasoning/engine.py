@@ -38,7 +38,7 @@ other key. Side choice (rule 4): each object's risk is
 and a side's risk is the sum over its objects; the side with the lower risk is
 recommended. On a tie the grid direction's turn is followed when it proposes one,
 else left. Proximity is the nearness, or ``min(1, near_m / distance)`` for metric
-distances, or 0.5 when unknown.
+distances, or 1 (near) when unknown: unknown is never far.
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ def object_risk(objects: SceneObjects, config=None) -> np.ndarray:
     near = objects.nearness.astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
         prox = np.where(np.isfinite(dist) & (dist > 0), np.minimum(1.0, cfg.near_m / dist),
-                        np.where(np.isfinite(near), near, 0.5))
+                        np.where(np.isfinite(near), near, 1.0))  # unknown distance counts as near
     weights = cfg.class_weights
     default = cfg.default_class_weight
     cls = np.array([weights.get(str(c).lower(), default) for c in objects.class_name], np.float64)

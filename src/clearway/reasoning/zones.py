@@ -4,7 +4,9 @@ Conventions: ``cx`` is the box centre x divided by the frame width (0 = left
 edge, 1 = right edge). Nearness is relative inverse depth in ``[0, 1]`` with
 1 = nearest (``DepthMap.nearness``); metric distances are metres. Unknown
 values are ``NaN`` and give the tier ``"unknown"``; nothing here raises on
-missing or NaN depth.
+missing or NaN depth. Unknown is never far: a box whose metric distance the depth map does
+not know (``metric_m`` NaN there) has unknown nearness too, and the decision engine treats
+unknown as near when it weighs risks.
 
 Tiers (seed §3.5; Stage 4 of the same seed states the inverse, "Near (< 0.33)",
 which contradicts §3.5 and the 1 = near convention of §3.3, so §3.5 is used):
@@ -148,6 +150,10 @@ def classify(detections: Detections | None, depth: DepthMap | None, frame_width:
             missing = ~np.isfinite(dist)
             dist[missing] = sample_map(depth.metric_m, boxes[missing], config.tier_sample)
         near = sample_map(depth.nearness, boxes, config.tier_sample)
+        if depth.metric_m is not None:
+            # unknown stays unknown: where the metric channel has no distance (stereo holes, a dead
+            # camera) the nearness there is a fill value, not a measurement (0 would read as "far")
+            near[~np.isfinite(dist)] = np.nan
 
     metric_ok = np.isfinite(dist) & (dist > 0)
     tier = tier_from_nearness(near, config.near, config.far)

@@ -9,7 +9,8 @@ Rules, per detected object with a metric distance ``Z`` (metres):
   or steady object has no TTC (``inf``);
 * raw level: WARNING if ``Z < d_safe`` or ``TTC < ttc_warning_s``; CAUTION if
   ``Z < caution_factor*d_safe`` or ``TTC < ttc_caution_s``; else SAFE. Unknown distance -> no new
-  evidence (raw SAFE, the track keeps its state and history).
+  distance sample (the track keeps its history), and the object's level is at least CAUTION
+  ("distance unknown"): unknown is never safe.
 
 Debouncing (per ``track_id``): a higher level is entered only after the raw level has reached it on
 ``hold_frames`` consecutive frames; a level is left only after ``hold_frames`` frames below its exit
@@ -184,6 +185,8 @@ class CollisionMonitor:
                 level = self._debounce(tr, z, ttc, d_safe, timestamp)
             else:
                 level = self.raw_level(z, ttc, d_safe)
+            if not math.isfinite(z) and level is WarningLevel.SAFE:
+                level = WarningLevel.CAUTION  # unknown distance is never safe
             out.append(HazardWarning(
                 kind="collision", level=level, message=_message(str(names[i]), level, z, ttc),
                 object_index=i, track_id=tid if tid >= 0 else None,

@@ -75,6 +75,8 @@ class DisparityStage:
         if frame.right is None:
             raise InputError("the stereo stage needs a right image: set source.stereo_layout to 'pair' or "
                              "'side_by_side'")
+        if "stereo_down" in result.extras:
+            return  # the right camera is unusable (clearway.health): no disparity, distances unknown
         left, right = frame.image, frame.right
         if self.rectifier is not None:
             with timer(result, "stereo.rectify"):
