@@ -72,7 +72,8 @@ def image_stats(thumb: np.ndarray) -> dict[str, float]:
     """``mean``, ``std``, ``p1``, ``p99`` luma and ``sharpness`` (Laplacian variance) of a grey thumbnail."""
     import cv2
 
-    p1, p99 = np.percentile(thumb, (1, 99))
+    cdf = np.cumsum(np.bincount(thumb.ravel(), minlength=256))
+    p1, p99 = (float(np.searchsorted(cdf, q * cdf[-1])) for q in (0.01, 0.99))  # nearest-rank percentiles
     mean, std = cv2.meanStdDev(thumb)
     sharp = float(cv2.Laplacian(thumb, cv2.CV_32F).var())
     return {"mean": float(mean[0, 0]), "std": float(std[0, 0]), "p1": float(p1), "p99": float(p99),

@@ -55,7 +55,7 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 
 
 @click.command(name="eval")
-@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene"]))
+@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene", "faults"]))
 @click.argument("data", type=click.Path())
 @click.option("--model", default=None,
               help="model name or path (depth, detection; stereo: detector for per-object distances)")
@@ -84,7 +84,14 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered, limit,
             report_dir, json_out, progress,
             config_path, preset, overrides) -> None:
-    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
+    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA.
+
+    ``faults`` runs every fault probe of docs/reliability.md on the shared data folder DATA
+    (e.g. ../shared/data; models from CLEARWAY_MODEL_PATH or DATA/../models) and prints the table
+    fault / expected / observed / verdict; the exit code is 1 when a probe fails."""
+    if kind == "faults":
+        _faults(data, limit, json_out, progress)
+        return
     from ..eval import labels as L
     from ..eval import report as R
     from ..eval import runners
@@ -124,3 +131,24 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
 
         path = R.write_report(report_dir, evals, title=f"clearway eval {kind}", machine=machine_description())
         click.echo(f"report: {path}")
+
+
+def _faults(data: str, limit: int | None, json_out: str | None, progress: bool) -> None:
+    import os
+    import sys
+
+    from ..eval.faults import run_faults, table
+
+    models = os.environ.get("CLEARWAY_MODEL_PATH", "").split(os.pathsep)[0] or None
+    if not Path(data, "video").is_dir():
+        raise InputError(f"{data}: not the shared data folder (no video/ inside); pass e.g. ../shared/data")
+    rows = run_faults(data, models, frames=limit or 30, progress=progress)
+    click.echo(table(rows))
+    failed = [r for r in rows if r.verdict == "FAIL"]
+    click.echo(f"\n{sum(r.verdict == 'pass' for r in rows)} pass, {len(failed)} FAIL, "
+               f"{sum(r.verdict == 'skip' for r in rows)} not probed here")
+    if json_out:
+        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_out).write_text(json.dumps([r.to_dict() for r in rows], indent=2), encoding="utf-8")
+    if failed:
+        sys.exit(1)

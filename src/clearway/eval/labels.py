@@ -32,6 +32,17 @@ from ..metrics.navigation import DIRECTIONS
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm")
 
+
+def read_text(path: Path, what: str = "label file") -> str:
+    """UTF-8 text of a label file; a binary or unreadable file is an :class:`InputError` naming it."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a UTF-8 text {what} (byte {exc.start} is 0x{exc.object[exc.start]:02x}; "
+                         "binary file?)") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+
 # --------------------------------------------------------------------------- navigation labels
 
 
@@ -157,9 +168,13 @@ def read_image(path: str | Path, flags: int | None = None) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"image not found: {path}")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR if flags is None else flags)
-    if img is None:
-        raise InputError(f"cannot decode image: {path}")
+    from ..errors import SourceError
+    from ..io.decode import decode_image
+
+    try:
+        img, _ = decode_image(path, flags=cv2.IMREAD_COLOR if flags is None else flags)
+    except SourceError as exc:
+        raise InputError(str(exc)) from None
     return img
 
 
@@ -305,7 +320,7 @@ def read_kitti_labels(path: str | Path) -> list[KittiObject]:
     if not path.is_file():
         raise InputError(f"KITTI label file not found: {path}")
     out = []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for lineno, line in enumerate(read_text(path).splitlines(), 1):
         parts = line.split()
         if not parts:
             continue
@@ -327,7 +342,7 @@ def read_class_names(path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"class-name file not found: {path}")
-    names = [n.strip() for n in path.read_text(encoding="utf-8").splitlines() if n.strip()]
+    names = [n.strip() for n in read_text(path, "class-name file").splitlines() if n.strip()]
     if not names:
         raise InputError(f"{path}: no class names")
     return names
@@ -340,7 +355,7 @@ def read_yolo_labels(path: str | Path, width: int, height: int, n_classes: int |
     if not path.is_file():
         raise InputError(f"YOLO label file not found: {path}")
     boxes, classes = [], []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for lineno, line in enumerate(read_text(path).splitlines(), 1):
         parts = line.split()
         if not parts:
             continue
@@ -387,7 +402,7 @@ def read_coco_dataset(json_path: str | Path, images_dir: str | Path | None = Non
     if not json_path.is_file():
         raise InputError(f"COCO annotation file not found: {json_path}")
     try:
-        data = json.loads(json_path.read_text(encoding="utf-8"))
+        data = json.loads(read_text(json_path, "COCO annotation file"))
     except json.JSONDecodeError as exc:
         raise InputError(f"{json_path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
     images_dir = Path(images_dir) if images_dir is not None else json_path.parent / "images"

@@ -128,6 +128,11 @@ def decode_image(path: str | Path, max_pixels: int = DEFAULT_MAX_PIXELS,
         image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR if flags is None else flags)
     except cv2.error as exc:
         raise SourceError(f"cannot decode image {path}: {str(exc).strip().splitlines()[-1]}") from None
+    broken = damage(data)
+    if image is None and broken is not None:
+        # imdecode gives up on a truncated JPEG where imread fills the rest grey: keep the frame, with the
+        # damage named, so frame health makes it a STOP with the reason instead of a silent gap
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR if flags is None else flags)
     if image is None:
-        raise SourceError(f"cannot decode image {path} (not an image, or damaged)")
-    return image, damage(data)
+        raise SourceError(f"cannot decode image {path} (not an image, or damaged{': ' + broken if broken else ''})")
+    return image, broken

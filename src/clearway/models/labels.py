@@ -23,7 +23,11 @@ def read_labels(path: str | Path) -> list[str]:
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"label file not found: {p}")
-    lines = p.read_text(encoding="utf-8").splitlines()
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"label file {p} is not UTF-8 text (byte {exc.start}; binary file?): one class name "
+                         "per line expected") from None
     while lines and not lines[-1].strip():
         lines.pop()
     return [ln.strip() for ln in lines]
