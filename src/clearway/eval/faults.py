@@ -337,15 +337,23 @@ class Probes:
 
     # -- item 5: blind model -------------------------------------------------------------
 
-    def mcu_refused(self) -> ProbeResult:
-        return self._refused("5", "mcu preset with the face-only FOMO model, walk video",
-                             ["run", self.data / WALK, "--preset", "mcu", "--no-progress"], "cannot see obstacles")
+    def face_model_refused(self) -> ProbeResult:
+        return self._refused("5", "mcu preset with the face-only FOMO model (its old default), walk video",
+                             ["run", self.data / WALK, "--preset", "mcu", "--set", "detector.model=clearway-fomo-face",
+                              "--set", "detector.family=fomo", "--no-progress"], "cannot see obstacles")
+
+    def mcu_walk(self) -> ProbeResult:
+        """The mcu preset (now FastestDet) on the labelled walk: it must see obstacle classes."""
+        return self._walk_probe("mcu", "mcu preset (FastestDet, QVGA) on the labelled walk")
 
     def pi_walk(self) -> ProbeResult:
         """The pi preset on the labelled walk: how often FORWARD where the walker's centre is blocked."""
-        code, _out, tb, recs = self._run([self.data / WALK, "--preset", "pi"], "pi_walk")
+        return self._walk_probe("pi", "pi preset (SSD-MobileNet, 320 px) on the labelled walk")
+
+    def _walk_probe(self, preset: str, fault: str) -> ProbeResult:
+        code, _out, tb, recs = self._run([self.data / WALK, "--preset", preset], f"{preset}_walk")
         if tb or not recs:
-            return ProbeResult("5", "pi preset on the walk", "-", f"traceback: {tb}" if tb else f"exit {code}", "FAIL")
+            return ProbeResult("5", fault, "-", f"traceback: {tb}" if tb else f"exit {code}", "FAIL")
         by_frame = {r["frame"]: r["decision"]["action"] for r in recs}
         blocked = clear = fwd_blocked = fwd_clear = 0
         for line in (self.data / LABELS).read_text(encoding="utf-8").splitlines()[1:]:
@@ -364,8 +372,7 @@ class Probes:
         observed = (f"FORWARD on {share:.0%} of {len(by_frame)} frames; on labelled-blocked frames "
                     f"{fwd_blocked}/{blocked} FORWARD (false safe), clear frames {fwd_clear}/{clear} FORWARD")
         verdict = "pass" if fwd_blocked == 0 else "FAIL"
-        return ProbeResult("5", "pi preset (SSD-MobileNet, 320 px) on the labelled walk",
-                           "no FORWARD where the labels say the centre is blocked", observed, verdict)
+        return ProbeResult("5", fault, "no FORWARD where the labels say the centre is blocked", observed, verdict)
 
     # -- item 10: calibration ------------------------------------------------------------
 
@@ -493,7 +500,8 @@ class Probes:
     def all(self) -> Iterator[Callable[[], ProbeResult]]:
         yield from (self.black_stream, self.covered_walk, self.truncated_jpeg, self.tiny_image, self.frozen_live,
                     self.nan_model, self.dead_right_camera, self.mapping_fusion_without_detector,
-                    self.mapping_nan_obstacle_map, self.mapping_inf_metric, self.mcu_refused, self.pi_walk,
+                    self.mapping_nan_obstacle_map, self.mapping_inf_metric, self.face_model_refused, self.mcu_walk,
+                    self.pi_walk,
                     self.calibration_x1000, self.png_20000, self.png_40000,
                     self.smoothing_huge, self.target_width_huge, self.threads_huge, self.grid_huge,
                     self.binary_labels, self.binary_eval_labels, self.folder_first_bad, self.folder_truncated_later,
