@@ -14,7 +14,6 @@ from clearway.cli.main import cli
 from clearway.config import load_config
 from clearway.errors import ConfigError, InputError, SourceError
 from clearway.eval.faults import write_png_of_size
-from clearway.io.decode import check_pixels, damage, decode_image, header_size
 from clearway.io.sources import open_source
 
 from conftest import shared_path
@@ -28,6 +27,8 @@ def invoke(*args, env=None):
 
 @pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".webp", ".tiff", ".ppm", ".pgm"])
 def test_header_size_of_every_format(ext):
+    from clearway.io.decode import header_size
+
     img = np.random.default_rng(0).integers(0, 255, (37, 53, 3), np.uint8)
     if ext == ".pgm":
         img = img[:, :, 0]
@@ -37,6 +38,8 @@ def test_header_size_of_every_format(ext):
 
 
 def test_header_size_of_real_files():
+    from clearway.io.decode import header_size
+
     for p in sorted(shared_path("data", "detection", "coco128_train2017_subset", "images").glob("*.jpg"))[:5]:
         h, w = cv2.imread(str(p)).shape[:2]
         assert header_size(p.read_bytes()) == (w, h), p.name
@@ -45,6 +48,8 @@ def test_header_size_of_real_files():
 
 
 def test_huge_png_is_refused_from_its_header_without_decoding(tmp_path):
+    from clearway.io.decode import decode_image
+
     path = write_png_of_size(tmp_path / "bomb.png", 20000, 20000)
     assert path.stat().st_size < 2_000_000  # 400 Mpx of zeros compress to about 0.4 MB
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -61,6 +66,8 @@ def test_huge_png_run_is_a_clear_error(tmp_path):
 
 
 def test_max_pixels_setting_and_check():
+    from clearway.io.decode import check_pixels
+
     check_pixels((100, 100), 10_000, "x")
     with pytest.raises(SourceError, match="above the limit"):
         check_pixels((101, 100), 10_000, "x")
@@ -95,6 +102,8 @@ def test_bounds_through_the_cli():
 
 
 def test_damage_markers():
+    from clearway.io.decode import damage
+
     img = np.random.default_rng(0).integers(0, 255, (64, 64, 3), np.uint8)
     jpg = cv2.imencode(".jpg", img)[1].tobytes()
     png = cv2.imencode(".png", img)[1].tobytes()

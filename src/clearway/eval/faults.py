@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 import tempfile
 import zlib
 from collections import Counter
@@ -419,17 +420,20 @@ class Probes:
                              "source.max_pixels")
 
     def smoothing_huge(self) -> ProbeResult:
-        return self._refused("11", "grid.smoothing_n = 1e9", ["run", self.data / WALK, "--set", "grid.smoothing_n=1e9",
-                                                              "--no-progress"], "grid.smoothing_n")
+        return self._refused("11", "grid.smoothing_n = 1e9",
+                             ["run", self.data / WALK, "--preset", "desktop", "--set", "grid.smoothing_n=1e9",
+                              "--no-progress"], "grid.smoothing_n")
 
     def target_width_huge(self) -> ProbeResult:
         return self._refused("11", "source.target_width = 200000",
-                             ["run", self.data / WALK, "--set", "source.target_width=200000", "--no-progress"],
+                             ["run", self.data / WALK, "--preset", "desktop", "--set", "source.target_width=200000",
+                              "--no-progress"],
                              "source.target_width")
 
     def threads_huge(self) -> ProbeResult:
         return self._refused("11", "detector.threads = 100000",
-                             ["run", self.data / WALK, "--set", "detector.threads=100000", "--no-progress"],
+                             ["run", self.data / WALK, "--preset", "desktop", "--set", "detector.threads=100000",
+                              "--no-progress"],
                              "detector.threads")
 
     def grid_huge(self) -> ProbeResult:
@@ -440,7 +444,8 @@ class Probes:
         bad = self.work / "labels.txt"
         bad.write_bytes(bytes(range(256)) * 4)
         return self._refused("11", "binary detector labels file (detector.labels)",
-                             ["run", self.data / WALK, "--set", f"detector.labels={bad.as_posix()!r}".replace("'", '"'),
+                             ["run", self.data / WALK, "--preset", "desktop", "--set",
+                              f"detector.labels={bad.as_posix()!r}".replace("'", '"'),
                               "--no-progress"], str(bad.name))
 
     def binary_eval_labels(self) -> ProbeResult:
@@ -538,7 +543,7 @@ def run_faults(data: str | Path, models: str | Path | None = None, *, frames: in
                 row = ProbeResult("?", name, "-", f"probe error {type(exc).__name__}: {_short(str(exc))}", "FAIL")
             rows.append(row)
             if progress:
-                print(f"  [{row.verdict}] {row.item} {row.fault}", flush=True)
+                print(f"  [{row.verdict}] {row.item} {row.fault}", file=sys.stderr, flush=True)
     for item, fault in LINK_ITEMS:
         rows.append(ProbeResult(item, fault, "see 'Controller link and outputs'", "not probed here", "skip"))
     return rows

@@ -667,6 +667,8 @@ def _probe_first_frame(source: Source, open_reader: Callable[[], Reader]) -> Non
                 break
     if not ok or raw is None:
         source.close()
+        if len(errors) == 1 and "source.max_pixels" in errors[0]:
+            raise SourceError(errors[0])  # the size limit says everything
         why = f": {errors[0]}" + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else "") if errors else ""
         raise SourceError(f"cannot read a frame from {source.name} (not a video or image, or an unsupported "
                           f"codec){why}")
