@@ -161,7 +161,7 @@ def test_cli_bench_quick_on_fixture_models(tmp_path, monkeypatch):
             assert c["stages_ms"][key]["n"] == 8 and c["stages_ms"][key]["median"] > 0
         assert c["e2e_fps"] > 0 and c["inference_fps"]["detector.inference"] > c["e2e_fps"] * 0.5
         assert c["models"][0]["size_bytes"] > 0 and c["models"][0]["params"] > 0
-    assert mcu["frame_size"] == [96, 72] and pi["frame_size"] == [320, 240]
+    assert mcu["frame_size"] == [320, 240] and pi["frame_size"] == [320, 240]  # mcu: FastestDet on QVGA
     assert pi["speed_vs_first"] == pytest.approx(mcu["latency_ms"]["median"] / pi["latency_ms"]["median"])
 
 

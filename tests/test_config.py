@@ -18,7 +18,8 @@ def test_presets_load(name):
 
 def test_preset_contents():
     assert load_config(preset="desktop").detector.model == "clearway-yolov8n-int8-tflite"
-    assert load_config(preset="mcu").source.grayscale
+    mcu = load_config(preset="mcu")  # the smallest detector of obstacle classes (the face-only FOMO is refused)
+    assert mcu.detector.model == "clearway-fastestdet" and mcu.source.target_width == 320
     g = load_config(preset="glasses")
     assert g.depth.enabled and g.speech.enabled and g.detector.enabled
     v = load_config(preset="vehicle")

@@ -64,6 +64,9 @@ def test_black_frames_stop_with_camera_blocked(tmp_path):
     assert len(recs) == 5
     assert all(r["decision"]["action"] == "stop" and r["decision"]["rule"] == "camera_blocked" for r in recs)
     assert all(r["extras"]["health"]["left"]["kind"] == "black" for r in recs)
+    # the grid every output reads (video, UDP/serial, web) says blocked, not "0 cells occupied"
+    assert all(np.all(np.array(r["grid"]["cells"]) == 1) for r in recs)
+    assert all(not np.any(np.array(r["grid_raw"]["cells"])) for r in recs)  # what the black image gave
     assert "frame health: 5 of 5 frames unusable (black 5)" in res.output
 
 
@@ -212,6 +215,7 @@ def test_failing_mapping_stage_stops_naming_the_stage():
     assert r.decision.action is Action.STOP
     assert "mapping failed (mapper: map exploded)" in r.decision.reasons[0]
     assert r.extras["failed_stages"] == ["mapper"]
+    assert r.grid.occupancy.all()
 
 
 def test_failing_reasoning_stage_stops_naming_the_stage():

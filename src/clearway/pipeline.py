@@ -14,7 +14,9 @@ Fail-safe (``docs/reliability.md``): every frame is checked by the frame-health 
 (rule ``camera_blocked``). An exception in a stage, or NaN/infinite numbers in what it produced
 (``clearway.numeric``), is recorded as a :class:`~clearway.types.StageError` on that frame and
 the frame goes on; when any perception, mapping or reasoning stage failed, or no decision could
-be made, the decision becomes :meth:`Decision.safe_stop` naming the failed stage(s). An unusable
+be made, the decision becomes :meth:`Decision.safe_stop` naming the failed stage(s). The smoothed
+grid of a blocked or failed frame is replaced by an all-occupied one (``grid_raw`` keeps what was
+computed), so no output reads a blind frame as free cells. An unusable
 right camera takes stereo down: distances fall back to monocular depth when it runs, else an
 object in the path is a STOP (rule ``stereo_down``) and nothing is FORWARD.
 """
@@ -27,8 +29,10 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import Any, Protocol, runtime_checkable
 
+import numpy as np
+
 from .numeric import NumericError, check_changed, check_field, snapshot
-from .types import Action, Decision, Frame, FrameResult, Severity, StageError
+from .types import Action, Decision, Frame, FrameResult, ObstacleGrid, Severity, StageError
 
 GROUPS = ("perception", "mapping", "reasoning", "outputs")
 GUIDANCE_GROUPS = ("perception", "mapping", "reasoning")
@@ -198,6 +202,8 @@ class Pipeline:
             result.decision = Decision.safe_stop("no decision was made on this frame", rule="no_decision")
         elif "stereo_down" in result.extras and result.decision is not None:
             result.decision = stereo_down(result, self.config)
+        if (blocked is not None or failed) and result.grid is not None:
+            result.grid = blocked_grid(result.grid)  # what a blind or failed frame's grid says: unknown = occupied
 
         for stage in self.groups["outputs"]:
             err = self._run_stage(stage, result)
@@ -242,6 +248,12 @@ class Pipeline:
 
 
 # --------------------------------------------------------------------------- safe decisions
+
+
+def blocked_grid(grid: ObstacleGrid) -> ObstacleGrid:
+    """An all-occupied grid of the same shape (distances unknown): the grid of a frame that cannot be trusted."""
+    near = None if grid.nearest_m is None else np.full(grid.nearest_m.shape, np.nan, np.float32)
+    return ObstacleGrid(np.ones(grid.occupancy.shape, bool), near)
 
 
 def camera_blocked(reason: str) -> Decision:
