@@ -47,11 +47,15 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
         return
     from ..eval.labels import read_image
 
-    if not all(lab.image is not None for lab in labels):
-        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
+    _check_frames_input(labels, source)
     for lab in labels:
         yield Frame(_prepare(read_image(lab.image), config), index=lab.frame, timestamp=lab.frame / 30.0,
                     source=str(lab.image))
+
+
+def _check_frames_input(labels: list[Any], source: str | None) -> None:
+    if source is None and not all(lab.image is not None for lab in labels):
+        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
 
 
 @click.command(name="eval")
@@ -102,6 +106,7 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
         if predictions is not None:
             results = runners.read_results_jsonl(predictions)
         else:
+            _check_frames_input(labels, source)  # before the pipeline is built (a missing input is the first error)
             results = runners.run_pipeline(config, _frames(labels, source, config), progress)
         fn = runners.eval_grid if kind == "grid" else runners.eval_navigation
         evals = [fn(labels, results, str(data))]
