@@ -52,11 +52,16 @@ def label_frames(labels: list[Any], source: str | None, config: Any) -> Iterator
         return
     from .labels import read_image
 
-    if not all(lab.image is not None for lab in labels):
-        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
+    check_frames_input(labels, source)
     for lab in labels:
         yield Frame(_prepare(read_image(lab.image), config), index=lab.frame, timestamp=lab.frame / 30.0,
                     source=str(lab.image))
+
+
+def check_frames_input(labels: list[Any], source: str | None) -> None:
+    """The labels' images are needed when no ``source`` is given (InputError otherwise)."""
+    if source is None and not all(lab.image is not None for lab in labels):
+        raise InputError("grid/navigation evaluation needs --predictions, --source, or an 'image' on every label")
 
 
 def parse_num_disparities(value: str | int | None) -> int | str | None:
@@ -86,6 +91,7 @@ def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = No
         if predictions is not None:
             results = runners.read_results_jsonl(predictions)
         else:
+            check_frames_input(nav, source)  # before the pipeline is built (a missing input is the first error)
             results = runners.run_pipeline(config, label_frames(nav, source, config), progress)
         fn = runners.eval_grid if kind == "grid" else runners.eval_navigation
         return [fn(nav, results, data)]
