@@ -30,6 +30,7 @@ BUILDERS: tuple[tuple[str, str, str | None], ...] = (
     ("reasoning", "clearway.reasoning.stage:build", "reasoning"),
     ("outputs", "clearway.speech.stage:build", "speech"),
     ("outputs", "clearway.io.outputs:build", None),
+    ("outputs", "clearway.bridges.stage:build", None),
 )
 
 

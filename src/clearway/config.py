@@ -272,6 +272,40 @@ class OutputConfig(_Section):
     video_codec: str = Field("mp4v", min_length=4, max_length=4, description="FourCC of the annotated video")
 
 
+class BridgesConfig(_Section):
+    """Robot / drone bridges (``clearway.bridges``): each is off until its target is set."""
+
+    mcap: str | None = Field(None, description="record the ROS 2 topics to this MCAP file (extra 'ros')")
+    mcap_compression: Literal["zstd", "lz4", "none"] = "zstd"
+    foxglove: str | None = Field(None, description="HOST:PORT of a live Foxglove WebSocket server (extra 'foxglove')")
+    foxglove_backlog: int = Field(64, ge=1, description="messages kept per slow Foxglove client (oldest dropped)")
+    ros_node: bool = Field(False, description="publish on an rclpy node (needs a sourced ROS 2 install)")
+    topic_prefix: str = Field("/clearway", pattern=r"^(/[A-Za-z][A-Za-z0-9_]*)+$", description="ROS topic namespace")
+    frame_id: str = Field("clearway_camera_optical", min_length=1, description="camera optical frame (REP 103)")
+    grid_frame_id: str = Field("clearway_grid", min_length=1, description="frame of the OccupancyGrid")
+    image: bool = Field(True, description="publish the camera image (sensor_msgs/CompressedImage, JPEG)")
+    jpeg_quality: int = Field(80, ge=1, le=100)
+    camera_hfov_deg: float = Field(60.0, gt=0, lt=180,
+                                   description="horizontal field of view, degrees, when no stereo calibration "
+                                               "gives the focal length")
+    queue: int = Field(8, ge=1, le=256, description="frames waiting for encoding (live bridges drop the oldest; "
+                                                    "an MCAP recording waits instead)")
+    mavlink: str | None = Field(None, description="pymavlink connection, e.g. udpout:127.0.0.1:14550 (extra 'mavlink')")
+    mavlink_baud: int = Field(57600, ge=1, description="baud rate of a serial MAVLink connection")
+    mavlink_rate_hz: float = Field(10.0, gt=0, le=100, description="OBSTACLE_DISTANCE messages per second, at most")
+    mavlink_min_distance_m: float = Field(0.3, gt=0, description="nearest reportable distance, metres")
+    mavlink_max_distance_m: float | None = Field(None, gt=0, description="farthest reportable distance, metres; "
+                                                                          "None = grid.max_range_m, else 20")
+    mavlink_system_id: int = Field(1, ge=1, le=255)
+    mavlink_component_id: int = Field(196, ge=1, le=255, description="196 = MAV_COMP_ID_OBSTACLE_AVOIDANCE")
+    mavlink_fail_safe: Literal["blocked", "unknown"] = Field(
+        "blocked", description="what a fail-safe frame reports: an obstacle at min distance, or UINT16_MAX")
+
+    @property
+    def requested(self) -> bool:
+        return bool(self.mcap or self.foxglove or self.mavlink or self.ros_node)
+
+
 class StageSpec(_Section):
     """A user stage plugged in by import path ``package.module:factory``."""
 
@@ -301,6 +335,7 @@ class Config(_Section):
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     speech: SpeechConfig = Field(default_factory=SpeechConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    bridges: BridgesConfig = Field(default_factory=BridgesConfig)
     pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
 
     @model_validator(mode="after")

@@ -21,7 +21,9 @@ def _grid(value: str | None) -> tuple[int, int] | None:
 
 def cli_overrides(*, right: str | None, model: str | None, grid: str | None, smoothing: int | None,
                   depth: bool | None, calibration: str | None, speech: bool | None, speed: float | None,
-                  video: str | None, jsonl: str | None, udp: str | None, serial: str | None, show: bool) -> dict:
+                  video: str | None, jsonl: str | None, udp: str | None, serial: str | None, show: bool,
+                  mcap: str | None = None, foxglove: str | None = None, mavlink: str | None = None,
+                  ros_node: bool = False) -> dict:
     """The nested config overrides that ``run``'s dedicated flags stand for."""
     extra: dict[str, Any] = {}
 
@@ -53,6 +55,11 @@ def cli_overrides(*, right: str | None, model: str | None, grid: str | None, smo
             put("output", key, value)
     if show:
         put("output", "show", True)
+    for key, value in (("mcap", mcap), ("foxglove", foxglove), ("mavlink", mavlink)):
+        if value is not None:
+            put("bridges", key, value)
+    if ros_node:
+        put("bridges", "ros_node", True)
     return extra
 
 
@@ -72,6 +79,12 @@ def cli_overrides(*, right: str | None, model: str | None, grid: str | None, smo
 @click.option("--udp", default=None, metavar="HOST:PORT", help="send the packed grid message over UDP")
 @click.option("--serial", default=None, metavar="DEVICE", help="send the packed grid message to a serial port")
 @click.option("--show", is_flag=True, help="live window (when a display exists)")
+@click.option("--mcap", default=None, metavar="OUT.mcap", help="record ROS 2 messages to an MCAP file (extra ros)")
+@click.option("--foxglove", is_flag=False, flag_value="127.0.0.1:8765", default=None, metavar="[HOST:PORT]",
+              help="live Foxglove WebSocket server (default 127.0.0.1:8765; extra foxglove)")
+@click.option("--mavlink", default=None, metavar="CONNECTION",
+              help="MAVLink OBSTACLE_DISTANCE, e.g. udpout:127.0.0.1:14550 (extra mavlink)")
+@click.option("--ros-node", is_flag=True, help="publish the same topics on an rclpy node (sourced ROS 2)")
 @click.option("--max-frames", type=click.IntRange(min=1), default=None, help="stop after N processed frames")
 @click.option("--progress/--no-progress", default=True, help="progress bar for files")
 @click.option("--quiet", "-q", is_flag=True, help="no summary")
@@ -80,14 +93,16 @@ def command(source: str, right: str | None, config_path: str | None, preset: str
             overrides: tuple[str, ...], model: str | None, grid: str | None, smoothing: int | None,
             depth: bool | None, calibration: str | None, speech: bool | None, speed: float | None,
             video: str | None, jsonl: str | None, udp: str | None, serial: str | None, show: bool,
-            max_frames: int | None, progress: bool, quiet: bool) -> None:
+            max_frames: int | None, progress: bool, quiet: bool, mcap: str | None = None,
+            foxglove: str | None = None, mavlink: str | None = None, ros_node: bool = False) -> None:
     """Run the pipeline on SOURCE: a camera index, video file, image folder or glob, stream URL
     or GStreamer pipeline. Everything (outputs, source, model) is checked before the first frame."""
     from ..io.runner import run
 
     extra = cli_overrides(right=right, model=model, grid=grid, smoothing=smoothing, depth=depth,
                           calibration=calibration, speech=speech, speed=speed, video=video, jsonl=jsonl,
-                          udp=udp, serial=serial, show=show)
+                          udp=udp, serial=serial, show=show, mcap=mcap, foxglove=foxglove, mavlink=mavlink,
+                          ros_node=ros_node)
     cfg = load_cli_config(config_path, preset, overrides, extra)
     summary = run(source, cfg, right=right, max_frames=max_frames, progress=progress)
     if not quiet:

@@ -1,0 +1,32 @@
+"""One frame's ROS 2 messages, CDR-encoded once and handed to every ROS-speaking bridge."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..types import FrameResult
+from . import cdr
+from .ros_messages import Camera, encode_jpeg, frame_messages
+from .ros_schemas import TOPIC_BY_KEY, Topic
+
+
+@dataclass
+class EncodedFrame:
+    """``messages``: ``(topic, CDR bytes)`` in :data:`~.ros_schemas.TOPICS` order; ``stamp_ns``: Unix ns."""
+
+    index: int
+    stamp_ns: int
+    messages: list[tuple[Topic, bytes]] = field(default_factory=list)
+
+
+def encode_frame(result: FrameResult, stamp_ns: int, *, frame_id: str, grid_frame_id: str, hfov_deg: float,
+                 image: bool = True, jpeg_quality: int = 80, extra: str = "ros") -> EncodedFrame:
+    """Build and CDR-encode every topic of ``result`` (the JPEG only when ``image``)."""
+    jpeg = encode_jpeg(result.frame.image, jpeg_quality) if image else None
+    msgs = frame_messages(result, stamp_ns, frame_id=frame_id, grid_frame_id=grid_frame_id,
+                          camera=Camera.for_result(result, hfov_deg), jpeg=jpeg)
+    out = EncodedFrame(result.frame.index, stamp_ns)
+    for key, msg in msgs.items():
+        topic = TOPIC_BY_KEY[key]
+        out.messages.append((topic, cdr.encode(topic.datatype, msg, extra)))
+    return out

@@ -1,0 +1,153 @@
+"""The bridges stage (outputs group, after ``outputs``): feeds MCAP, Foxglove, the ROS 2 node and MAVLink.
+
+On the frame loop it only stamps the frame and hands it over: the ROS 2 messages (JPEG + CDR) are
+built once per frame on the ``clearway-bridges`` thread and given to every ROS-speaking bridge; the
+MAVLink bridge has its own thread. A live-only set of bridges drops the oldest queued frame when
+encoding falls behind (counted); with an MCAP recording nothing is dropped (the loop waits). A
+bridge that fails on a frame is counted and reported, the others go on. ``build`` returns ``None``
+when no bridge is configured (``bridges.mcap``, ``bridges.foxglove``, ``bridges.mavlink``,
+``bridges.ros_node``).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from ..config import Config
+from ..types import FrameResult
+from . import cdr
+from .encoded import encode_frame
+from .ros_messages import StampClock
+from .ros_schemas import TOPICS
+from .worker import BridgeWorker
+
+
+class BridgesStage:
+    """Hands each frame to the configured bridges; ``stats()`` counts what each one did and dropped."""
+
+    name = "bridges"
+
+    def __init__(self, config: Config, *, mcap: Any = None, foxglove: Any = None, ros_node: Any = None,
+                 mavlink: Any = None, clock: StampClock | None = None):
+        self.cfg = config.bridges
+        self.mcap, self.foxglove, self.ros_node, self.mavlink = mcap, foxglove, ros_node, mavlink
+        self.sinks = [s for s in (mcap, foxglove, ros_node) if s is not None]
+        self.clock = clock or StampClock()
+        self.sink_errors: dict[str, int] = {s.name: 0 for s in self.sinks}
+        self.last_errors: dict[str, str] = {}
+        self.no_client = 0
+        self._worker = None
+        if self.sinks:
+            for topic in TOPICS:  # generate the CDR encoders now, not on the first frame
+                cdr.encoder(topic.datatype)
+            self._worker = BridgeWorker("bridges", self._encode_and_publish, depth=self.cfg.queue,
+                                        policy="block" if mcap is not None else "drop_oldest")
+
+    def _encode_and_publish(self, item: tuple[FrameResult, int]) -> None:
+        result, ns = item
+        cfg = self.cfg
+        frame = encode_frame(result, ns, frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
+                             hfov_deg=cfg.camera_hfov_deg, image=cfg.image, jpeg_quality=cfg.jpeg_quality)
+        for sink in self.sinks:
+            try:
+                sink.publish(frame)
+            except Exception as exc:  # one bridge failing must not stop the others
+                self.sink_errors[sink.name] += 1
+                self.last_errors[sink.name] = f"{type(exc).__name__}: {exc}"
+
+    def _wanted(self) -> bool:
+        if self.mcap is not None or self.ros_node is not None:
+            return True
+        return self.foxglove is not None and self.foxglove.wanted()
+
+    def __call__(self, result: FrameResult) -> None:
+        ns = self.clock(result.frame.timestamp)
+        if self._worker is not None:
+            if self._wanted():
+                self._worker.submit((result, ns))
+            else:
+                self.no_client += 1
+        if self.mavlink is not None:
+            self.mavlink.submit(result, ns)
+
+    def stats(self) -> dict[str, Any]:
+        """Per bridge: frames and messages sent, errors; ``encoder``: queued, handled, dropped frames."""
+        out: dict[str, Any] = {}
+        if self._worker is not None:
+            out["encoder"] = {**self._worker.stats.to_dict(), "no_client": self.no_client}
+        for sink in self.sinks:
+            out[sink.name] = {**sink.stats(), "errors": self.sink_errors[sink.name],
+                              "last_error": self.last_errors.get(sink.name, "")}
+        if self.mavlink is not None:
+            out["mavlink"] = self.mavlink.stats()
+        return out
+
+    def close(self) -> None:
+        """Publish what is queued, close every bridge (the MCAP file gets its index), print a summary line."""
+        if self._worker is not None:
+            self._worker.close(timeout=30.0 if self.mcap is not None else 2.0)
+        for bridge in (*self.sinks, self.mavlink):
+            if bridge is not None:
+                try:
+                    bridge.close()
+                except Exception as exc:
+                    print(f"clearway: closing the {bridge.name} bridge failed: {exc}", file=sys.stderr)
+        stats = self.stats()
+        enc = stats.get("encoder", {})
+        parts = [f"{k}: {v.get('frames', v.get('sent', 0))} sent" for k, v in stats.items() if k != "encoder"]
+        if enc.get("dropped") or enc.get("errors") or any(self.sink_errors.values()):
+            parts.append(f"dropped {enc.get('dropped', 0)} frames, errors {enc.get('errors', 0)} "
+                         f"{self.sink_errors} {enc.get('last_error', '')}")
+        if parts and self.cfg.requested:
+            print("clearway: bridges: " + "; ".join(parts), file=sys.stderr)
+        self.sinks, self.mcap, self.foxglove, self.ros_node, self.mavlink = [], None, None, None, None
+        self._worker = None
+
+
+def build(config: Config | None = None) -> BridgesStage | None:
+    """The bridges stage for ``config.bridges`` (``None`` when no bridge is asked for)."""
+    config = config or Config()
+    cfg = config.bridges
+    if not cfg.requested:
+        return None
+    opened: list[Any] = []
+    try:
+        mcap = foxglove = ros_node = mavlink = None
+        if cfg.mcap:
+            from .. import __version__
+            from .mcap_recorder import McapRecorder
+
+            mcap = McapRecorder(cfg.mcap, prefix=cfg.topic_prefix, compression=cfg.mcap_compression,
+                                metadata={"clearway_version": __version__, "preset": config.preset or "",
+                                          "frame_id": cfg.frame_id, "grid_frame_id": cfg.grid_frame_id})
+            opened.append(mcap)
+        if cfg.foxglove:
+            from .foxglove_live import FoxgloveBridge
+
+            foxglove = FoxgloveBridge(cfg.foxglove, prefix=cfg.topic_prefix, backlog=cfg.foxglove_backlog)
+            opened.append(foxglove)
+            print(f"clearway: Foxglove WebSocket server on {foxglove.url}", file=sys.stderr)
+        if cfg.ros_node:
+            from .ros_node import RosNodeBridge
+
+            ros_node = RosNodeBridge(prefix=cfg.topic_prefix)
+            opened.append(ros_node)
+        if cfg.mavlink:
+            from .mavlink import MavlinkBridge
+
+            max_m = cfg.mavlink_max_distance_m or config.grid.max_range_m or 20.0
+            mavlink = MavlinkBridge(cfg.mavlink, hfov_deg=cfg.camera_hfov_deg, rate_hz=cfg.mavlink_rate_hz,
+                                    min_distance_m=cfg.mavlink_min_distance_m, max_distance_m=max_m,
+                                    system_id=cfg.mavlink_system_id, component_id=cfg.mavlink_component_id,
+                                    fail_safe=cfg.mavlink_fail_safe, stale_after_s=config.pipeline.stale_after_s,
+                                    baud=cfg.mavlink_baud)
+            opened.append(mavlink)
+    except BaseException:
+        for bridge in opened:
+            try:
+                bridge.close()
+            except Exception:
+                pass
+        raise
+    return BridgesStage(config, mcap=mcap, foxglove=foxglove, ros_node=ros_node, mavlink=mavlink)
