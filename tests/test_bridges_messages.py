@@ -134,3 +134,11 @@ def test_back_projection_inverts_projection(hfov, width, u_share):
     d = Detections([[u - 1, 10, u + 1, 20]], [0.5], [0], distance_m=[3.0])
     xyz = rm.positions(d, cam)[0][0]
     assert cam.cx + cam.fx * xyz[0] / xyz[2] == pytest.approx(u, abs=1e-3)  # boxes are float32
+
+
+def test_frame_without_grid_publishes_an_unknown_grid():
+    r = make_result()
+    r.grid = None
+    assert rm.occupancy_grid(r, NS, "grid") is None
+    msg = rm.occupancy_grid(r, NS, "grid", shape=(6, 8))
+    assert msg["info"]["width"] == 8 and set(msg["data"]) == {-1} and len(msg["data"]) == 48

@@ -20,11 +20,13 @@ class EncodedFrame:
 
 
 def encode_frame(result: FrameResult, stamp_ns: int, *, frame_id: str, grid_frame_id: str, hfov_deg: float,
-                 image: bool = True, jpeg_quality: int = 80, extra: str = "ros") -> EncodedFrame:
-    """Build and CDR-encode every topic of ``result`` (the JPEG only when ``image``)."""
+                 image: bool = True, jpeg_quality: int = 80, grid_shape: tuple[int, int] | None = None,
+                 extra: str = "ros") -> EncodedFrame:
+    """Build and CDR-encode every topic of ``result`` (the JPEG only when ``image``; an all-unknown
+    ``grid_shape`` grid when the frame has none)."""
     jpeg = encode_jpeg(result.frame.image, jpeg_quality) if image else None
     msgs = frame_messages(result, stamp_ns, frame_id=frame_id, grid_frame_id=grid_frame_id,
-                          camera=Camera.for_result(result, hfov_deg), jpeg=jpeg)
+                          camera=Camera.for_result(result, hfov_deg), jpeg=jpeg, grid_shape=grid_shape)
     out = EncodedFrame(result.frame.index, stamp_ns)
     for key, msg in msgs.items():
         topic = TOPIC_BY_KEY[key]

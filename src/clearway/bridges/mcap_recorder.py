@@ -59,8 +59,10 @@ class McapRecorder:
         if self._writer is None:
             raise OutputError(f"MCAP output {self.path} is closed")
         for topic, data in frame.messages:
-            seq = self._sequence[topic.key] = self._sequence.get(topic.key, -1) + 1
-            self._writer.add_message(channel_id=self._channel(topic), log_time=frame.stamp_ns,
+            channel = self._channel(topic)
+            seq = self._sequence[topic.key]
+            self._sequence[topic.key] = seq + 1
+            self._writer.add_message(channel_id=channel, log_time=frame.stamp_ns,
                                      publish_time=frame.stamp_ns, sequence=seq, data=data)
             self.messages += 1
         self.frames += 1

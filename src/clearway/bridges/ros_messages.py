@@ -284,26 +284,31 @@ def perception_lost(result: FrameResult) -> bool:
     return d is not None and d.rule in FAIL_SAFE_RULES
 
 
-def occupancy_grid(result: FrameResult, ns: int, frame_id: str, resolution: float = 1.0) -> dict[str, Any] | None:
-    """``nav_msgs/OccupancyGrid`` of the smoothed grid (``None`` when the frame has no grid).
+def occupancy_grid(result: FrameResult, ns: int, frame_id: str, resolution: float = 1.0,
+                   shape: tuple[int, int] | None = None) -> dict[str, Any] | None:
+    """``nav_msgs/OccupancyGrid`` of the smoothed grid.
 
     The grid is image-space (sectors of the view), not a metric floor map: ``width = cols``,
     ``height = rows``, one cell = ``resolution`` (default 1, i.e. cell units), origin ``(0, 0, 0)``
     with identity orientation. Map row ``y = 0`` is the **bottom** image row (the nearest ground), so
     with +x right and +y up the map looks like the camera view. Values: 100 obstacle, 0 free, and -1
-    everywhere when the frame's decision is a fail-safe stop (the grid cannot be trusted).
+    everywhere when the frame's decision is a fail-safe stop (the grid cannot be trusted) or when the
+    frame has no grid (nothing could be projected: a ``shape`` grid of -1; ``None`` without ``shape``).
     """
     grid = result.grid
     if grid is None:
-        return None
-    occ = grid.occupancy[::-1]  # row-major from the bottom image row up
-    data = np.where(occ, OCCUPIED, FREE).astype(np.int8)
-    if perception_lost(result):
-        data[:] = UNKNOWN
+        if shape is None:
+            return None
+        rows, cols = shape
+        data = np.full((rows, cols), UNKNOWN, np.int8)
+    else:
+        rows, cols = grid.rows, grid.cols
+        data = np.where(grid.occupancy[::-1], OCCUPIED, FREE).astype(np.int8)  # from the bottom image row up
+        if perception_lost(result):
+            data[:] = UNKNOWN
     return {
         "header": header(ns, frame_id),
-        "info": {"map_load_time": stamp(ns), "resolution": float(resolution), "width": grid.cols,
-                 "height": grid.rows,
+        "info": {"map_load_time": stamp(ns), "resolution": float(resolution), "width": cols, "height": rows,
                  "origin": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
                             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}},
         "data": data.ravel().tolist(),
@@ -328,7 +333,8 @@ def decision_json(result: FrameResult, ns: int) -> dict[str, Any]:
 
 
 def frame_messages(result: FrameResult, ns: int, *, frame_id: str, grid_frame_id: str, camera: Camera,
-                   jpeg: bytes | None, grid_resolution: float = 1.0) -> dict[str, dict[str, Any]]:
+                   jpeg: bytes | None, grid_resolution: float = 1.0,
+                   grid_shape: tuple[int, int] | None = None) -> dict[str, dict[str, Any]]:
     """Every topic's message for one frame, keyed by :attr:`~.ros_schemas.Topic.key` (image only with ``jpeg``)."""
     out: dict[str, dict[str, Any]] = {}
     if jpeg is not None:
@@ -336,7 +342,7 @@ def frame_messages(result: FrameResult, ns: int, *, frame_id: str, grid_frame_id
     out["detections"] = detection_2d_array(result.detections, camera, ns, frame_id)
     out["detections_3d"] = detection_3d_array(result.detections, camera, ns, frame_id)
     out["annotations"] = image_annotations(result, ns)
-    grid = occupancy_grid(result, ns, grid_frame_id, grid_resolution)
+    grid = occupancy_grid(result, ns, grid_frame_id, grid_resolution, grid_shape)
     if grid is not None:
         out["grid"] = grid
     out["decision"] = decision_json(result, ns)

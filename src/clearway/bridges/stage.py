@@ -31,12 +31,14 @@ class BridgesStage:
     def __init__(self, config: Config, *, mcap: Any = None, foxglove: Any = None, ros_node: Any = None,
                  mavlink: Any = None, clock: StampClock | None = None):
         self.cfg = config.bridges
+        self.grid_shape = (config.grid.rows, config.grid.cols)
         self.mcap, self.foxglove, self.ros_node, self.mavlink = mcap, foxglove, ros_node, mavlink
         self.sinks = [s for s in (mcap, foxglove, ros_node) if s is not None]
         self.clock = clock or StampClock()
         self.sink_errors: dict[str, int] = {s.name: 0 for s in self.sinks}
         self.last_errors: dict[str, str] = {}
         self.no_client = 0
+        self._final: dict[str, Any] | None = None
         self._worker = None
         if self.sinks:
             for topic in TOPICS:  # generate the CDR encoders now, not on the first frame
@@ -48,7 +50,8 @@ class BridgesStage:
         result, ns = item
         cfg = self.cfg
         frame = encode_frame(result, ns, frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
-                             hfov_deg=cfg.camera_hfov_deg, image=cfg.image, jpeg_quality=cfg.jpeg_quality)
+                             hfov_deg=cfg.camera_hfov_deg, image=cfg.image, jpeg_quality=cfg.jpeg_quality,
+                             grid_shape=self.grid_shape)
         for sink in self.sinks:
             try:
                 sink.publish(frame)
@@ -73,6 +76,8 @@ class BridgesStage:
 
     def stats(self) -> dict[str, Any]:
         """Per bridge: frames and messages sent, errors; ``encoder``: queued, handled, dropped frames."""
+        if self._final is not None:
+            return self._final
         out: dict[str, Any] = {}
         if self._worker is not None:
             out["encoder"] = {**self._worker.stats.to_dict(), "no_client": self.no_client}
@@ -85,6 +90,8 @@ class BridgesStage:
 
     def close(self) -> None:
         """Publish what is queued, close every bridge (the MCAP file gets its index), print a summary line."""
+        if self._final is not None:
+            return
         if self._worker is not None:
             self._worker.close(timeout=30.0 if self.mcap is not None else 2.0)
         for bridge in (*self.sinks, self.mavlink):
@@ -101,6 +108,7 @@ class BridgesStage:
                          f"{self.sink_errors} {enc.get('last_error', '')}")
         if parts and self.cfg.requested:
             print("clearway: bridges: " + "; ".join(parts), file=sys.stderr)
+        self._final = stats
         self.sinks, self.mcap, self.foxglove, self.ros_node, self.mavlink = [], None, None, None, None
         self._worker = None
 
