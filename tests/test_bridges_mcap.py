@@ -7,13 +7,14 @@ import json
 
 import numpy as np
 import pytest
-from bridges_util import make_result, read_mcap, rosbags_decoder
 from click.testing import CliRunner
-from conftest import shared_path
 
+from bridges_util import make_result, read_mcap, rosbags_decoder
 from clearway.bridges.ros_schemas import TOPICS
 from clearway.config import Config
 from clearway.errors import OutputError
+
+from conftest import shared_path
 
 pytest.importorskip("mcap_ros2")
 
@@ -67,7 +68,7 @@ def test_every_message_decodes_with_rosbags(tmp_path):
     path, _ = record(tmp_path, [make_result(i, i * 0.1) for i in range(3)])
     summary, msgs = read_mcap(path)
     store = rosbags_decoder(summary.schemas.values())
-    for channel, schema, rec, ours in msgs:
+    for _channel, schema, rec, ours in msgs:
         theirs = store.deserialize_cdr(rec.data, schema.name)
         if schema.name.endswith("Detection2DArray"):
             assert theirs.detections[0].bbox.size_x == ours.detections[0].bbox.size_x == 120.0
