@@ -107,6 +107,30 @@ def _mavutil() -> Any:
     return mavutil
 
 
+_NET = ("udp:", "udpin:", "udpout:", "udpbcast:", "tcp:", "tcpin:")
+
+
+def check_connection(text: str) -> None:
+    """Reject a malformed or unresolvable network connection string before anything is opened.
+
+    Network forms are ``udpout:HOST:PORT`` (send to an autopilot or MAVProxy), ``udpin:HOST:PORT``,
+    ``udp:``, ``tcp:HOST:PORT``, ``tcpin:``; anything else is taken as a serial device (``/dev/ttyACM0``,
+    ``COM3``) that pymavlink opens at ``bridges.mavlink_baud``.
+    """
+    import socket
+
+    if not text.startswith(_NET):
+        return
+    _, _, rest = text.partition(":")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise OutputError(f"MAVLink connection '{text}' must look like udpout:HOST:PORT (port 1-65535)")
+    try:
+        socket.getaddrinfo(host, int(port))
+    except socket.gaierror as exc:
+        raise OutputError(f"MAVLink connection '{text}': cannot resolve host '{host}' ({exc})") from None
+
+
 class MavlinkBridge:
     """Send ``OBSTACLE_DISTANCE`` from each frame's grid, plus a 1 Hz ``HEARTBEAT``."""
 
@@ -116,6 +140,7 @@ class MavlinkBridge:
                  max_distance_m: float = 20.0, system_id: int = 1, component_id: int = MAV_COMP_ID_OBSTACLE_AVOIDANCE,
                  sensor_type: int = MAV_DISTANCE_SENSOR_UNKNOWN, fail_safe: Literal["blocked", "unknown"] = "blocked",
                  stale_after_s: float = 1.0, baud: int = 57600, heartbeat_s: float = 1.0):
+        check_connection(connection)
         mavutil = _mavutil()
         try:
             self._conn = mavutil.mavlink_connection(connection, source_system=system_id,
