@@ -113,6 +113,36 @@ class BridgesStage:
         self._worker = None
 
 
+def check_config(config: Config) -> None:
+    """Check every configured bridge target and extra without opening anything (before the source opens)."""
+    from ..errors import require
+
+    cfg = config.bridges
+    if cfg.mcap:
+        from ..io.outputs import check_writable
+
+        require("mcap_ros2", "ros", "the MCAP recording (--mcap)")
+        check_writable(cfg.mcap, "MCAP")
+    if cfg.foxglove:
+        from .foxglove_live import parse_endpoint
+
+        require("foxglove", "foxglove", "the live Foxglove bridge (--foxglove)")
+        require("mcap_ros2", "foxglove", "the live Foxglove bridge (--foxglove)")
+        parse_endpoint(cfg.foxglove)
+    if cfg.mavlink:
+        from .mavlink import check_connection
+
+        require("pymavlink", "mavlink", "the MAVLink bridge (--mavlink)")
+        check_connection(cfg.mavlink)
+    if cfg.ros_node:
+        from ..errors import MissingExtraError
+        from .ros_node import rclpy_available
+
+        reason = rclpy_available()
+        if reason is not None:
+            raise MissingExtraError(f"the ROS 2 node bridge (--ros-node) needs {reason}")
+
+
 def build(config: Config | None = None) -> BridgesStage | None:
     """The bridges stage for ``config.bridges`` (``None`` when no bridge is asked for)."""
     config = config or Config()

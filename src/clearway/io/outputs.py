@@ -411,6 +411,11 @@ def check_config(config: Any) -> None:
         parse_host_port(out.udp)
     if out.udp and out.serial:
         raise OutputError("choose one grid link: output.udp or output.serial, not both")
+    bridges = getattr(config, "bridges", None)
+    if bridges is not None and bridges.requested:  # MCAP / Foxglove / MAVLink / ROS 2 node targets and extras
+        from ..bridges.stage import check_config as check_bridges
+
+        check_bridges(config)
 
 
 def build(config: Any) -> OutputsStage | None:
