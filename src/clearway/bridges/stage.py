@@ -11,7 +11,10 @@ when no bridge is configured (``bridges.mcap``, ``bridges.foxglove``, ``bridges.
 
 from __future__ import annotations
 
+import collections
+import statistics
 import sys
+import time
 from typing import Any
 
 from ..config import Config
@@ -21,6 +24,10 @@ from .encoded import encode_frame
 from .ros_messages import StampClock
 from .ros_schemas import TOPICS
 from .worker import BridgeWorker
+
+
+def _median(values: Any) -> float | None:
+    return round(float(statistics.median(values)), 3) if values else None
 
 
 class BridgesStage:
@@ -39,6 +46,8 @@ class BridgesStage:
         self.last_errors: dict[str, str] = {}
         self.no_client = 0
         self._final: dict[str, Any] | None = None
+        self._encode_ms: collections.deque[float] = collections.deque(maxlen=2000)
+        self._encode_cpu_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._worker = None
         if self.sinks:
             for topic in TOPICS:  # generate the CDR encoders now, not on the first frame
@@ -47,6 +56,14 @@ class BridgesStage:
                                         policy="block" if mcap is not None else "drop_oldest")
 
     def _encode_and_publish(self, item: tuple[FrameResult, int]) -> None:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        try:
+            self._encode_and_publish_timed(item)
+        finally:
+            self._encode_ms.append((time.perf_counter() - t0) * 1e3)
+            self._encode_cpu_ms.append((time.thread_time() - c0) * 1e3)
+
+    def _encode_and_publish_timed(self, item: tuple[FrameResult, int]) -> None:
         result, ns = item
         cfg = self.cfg
         frame = encode_frame(result, ns, frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
@@ -80,7 +97,10 @@ class BridgesStage:
             return self._final
         out: dict[str, Any] = {}
         if self._worker is not None:
-            out["encoder"] = {**self._worker.stats.to_dict(), "no_client": self.no_client}
+            out["encoder"] = {**self._worker.stats.to_dict(), "no_client": self.no_client,
+                              # off the frame loop, on the bridges thread: wall and CPU ms per frame
+                              "encode_ms_median": _median(self._encode_ms),
+                              "encode_cpu_ms_median": _median(self._encode_cpu_ms)}
         for sink in self.sinks:
             out[sink.name] = {**sink.stats(), "errors": self.sink_errors[sink.name],
                               "last_error": self.last_errors.get(sink.name, "")}
@@ -103,6 +123,9 @@ class BridgesStage:
         stats = self.stats()
         enc = stats.get("encoder", {})
         parts = [f"{k}: {v.get('frames', v.get('sent', 0))} sent" for k, v in stats.items() if k != "encoder"]
+        if enc.get("encode_ms_median") is not None:
+            parts.append(f"encoding {enc['encode_ms_median']} ms/frame median ({enc['encode_cpu_ms_median']} ms CPU) "
+                         "on the bridges thread")
         if enc.get("dropped") or enc.get("errors") or any(self.sink_errors.values()):
             parts.append(f"dropped {enc.get('dropped', 0)} frames, errors {enc.get('errors', 0)} "
                          f"{self.sink_errors} {enc.get('last_error', '')}")
