@@ -142,3 +142,14 @@ def test_frame_without_grid_publishes_an_unknown_grid():
     assert rm.occupancy_grid(r, NS, "grid") is None
     msg = rm.occupancy_grid(r, NS, "grid", shape=(6, 8))
     assert msg["info"]["width"] == 8 and set(msg["data"]) == {-1} and len(msg["data"]) == 48
+
+
+def test_reads_the_geometry_stage_fields_xyz_m_and_xyz_sigma_m():
+    """Geometry's ``Detections.xyz_m`` / ``xyz_sigma_m`` (X right, Y down, Z forward) are used when present."""
+    d = Detections([[0, 0, 10, 10], [5, 5, 9, 9]], [0.5, 0.4], [0, 0], {0: "person"}, distance_m=[9.0, 9.0])
+    d.xyz_m = np.array([[1.0, 0.5, 6.0], [np.nan, np.nan, np.nan]], np.float32)
+    d.xyz_sigma_m = np.array([[0.2, 0.1, 0.6], [np.nan, np.nan, np.nan]], np.float32)
+    xyz, sigma = rm.positions(d, CAM)
+    assert xyz[0] == pytest.approx([1.0, 0.5, 6.0]) and sigma[0] == pytest.approx([0.2, 0.1, 0.6])
+    assert np.isnan(xyz[1]).all()  # the stage said unknown: not replaced by a guess
+    assert len(rm.detection_3d_array(d, CAM, NS, "cam")["detections"]) == 1

@@ -24,10 +24,11 @@ import numpy as np
 
 from ..types import Detections, FrameResult, HazardWarning, WarningLevel
 
-POSITION_FIELDS = ("position_m", "xyz_m")
-"""Per-detection ``(N, 3)`` optical-frame positions (metres) read when a stage provides them, as an
-attribute of :class:`~clearway.types.Detections` or a key of its ``data``."""
-SIGMA_FIELDS = ("position_sigma_m", "xyz_sigma_m", "sigma_m")
+POSITION_FIELDS = ("xyz_m", "position_m")
+"""Per-detection ``(N, 3)`` positions (metres; X right, Y down, Z forward) read when a stage provides them,
+as an attribute of :class:`~clearway.types.Detections` or a key of its ``data``: the geometry stage's
+``xyz_m`` is in the levelled camera frame (pitch removed, Z along the ground)."""
+SIGMA_FIELDS = ("xyz_sigma_m", "position_sigma_m", "sigma_m")
 """Per-detection 1-sigma of those positions: ``(N, 3)`` per axis or ``(N,)`` for all axes, metres."""
 
 
