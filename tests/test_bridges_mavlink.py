@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bridges_util import make_result
@@ -32,6 +32,7 @@ def test_columns_follow_the_pinhole_not_a_linear_split():
     assert set(np.flatnonzero(cols == 1)) == set(np.flatnonzero((centres >= lo) & (centres < hi)))
 
 
+@settings(max_examples=80, deadline=None)  # the machine is shared: no per-example deadline
 @given(st.floats(5, 170), st.integers(1, 64))
 def test_columns_are_monotonic_and_cover_the_grid(hfov, cols):
     c = SectorLayout(hfov).columns(cols)

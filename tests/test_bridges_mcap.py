@@ -122,3 +122,27 @@ def test_demo_written_to_mcap_validates_and_decodes(tmp_path):
     # the stereo demo measures distances: the 3-D detections or the grid carry metres
     grids = [d for c, _, _, d in msgs if c.topic == "/clearway/grid"]
     assert any(100 in g.data for g in grids)
+
+
+def test_no_fresh_frame_records_a_fail_safe_decision(tmp_path):
+    """A pipeline that stops seeing must not leave its last "slight right" as the latest word."""
+    import time
+
+    from clearway.bridges.stage import build
+
+    cfg = Config.model_validate({"bridges": {"mcap": str(tmp_path / "s.mcap")}, "pipeline": {"stale_after_s": 0.3}})
+    stage = build(cfg)
+    stage(make_result(0, 0.0))
+    stage(make_result(1, 0.1))
+    time.sleep(0.8)  # > stale_after_s: one or two fail-safe publications
+    stage.close()
+    _, msgs = read_mcap(tmp_path / "s.mcap")
+    decisions = [(rec.log_time, json.loads(d.data)) for c, _, rec, d in msgs if c.topic == "/clearway/decision"]
+    assert [d["decision"]["rule"] for _, d in decisions[:2]] == ["collision", "collision"]
+    stale = decisions[2:]
+    assert 1 <= len(stale) <= 3 and all(d["decision"]["rule"] == "perception_lost" for _, d in stale)
+    assert stale[0][0] - decisions[1][0] >= 0.3e9  # stamped on the frame clock, after the last frame
+    grids = [d for c, _, _, d in msgs if c.topic == "/clearway/grid"]
+    assert set(grids[-1].data) == {-1}
+    n_images = sum(c.topic == "/clearway/image/compressed" for c, _, _, _ in msgs)
+    assert n_images == 2  # the old image is not republished as if it were new

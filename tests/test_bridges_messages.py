@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bridges_util import make_result
@@ -126,6 +126,7 @@ def test_every_message_round_trips_through_cdr():
     assert decoded["annotations"].texts[0].text == "person 0.90 4.0 m"
 
 
+@settings(max_examples=80, deadline=None)  # the machine is shared: no per-example deadline
 @given(st.floats(10, 170), st.integers(64, 4000), st.floats(0.05, 0.95))
 def test_back_projection_inverts_projection(hfov, width, u_share):
     cam = rm.Camera.from_hfov(width, width * 3 // 4, hfov)

@@ -18,7 +18,7 @@ import time
 from typing import Any
 
 from ..config import Config
-from ..types import FrameResult
+from ..types import Decision, FrameResult
 from . import cdr
 from .encoded import encode_frame
 from .ros_messages import StampClock
@@ -45,6 +45,10 @@ class BridgesStage:
         self.sink_errors: dict[str, int] = {s.name: 0 for s in self.sinks}
         self.last_errors: dict[str, str] = {}
         self.no_client = 0
+        self.stale_after_s = config.pipeline.stale_after_s
+        self.stale_published = 0
+        self._last_submit: tuple[float, int, FrameResult] | None = None
+        self._last_stale_publish = -float("inf")
         self._final: dict[str, Any] | None = None
         self._encode_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._encode_cpu_ms: collections.deque[float] = collections.deque(maxlen=2000)
@@ -53,7 +57,29 @@ class BridgesStage:
             for topic in TOPICS:  # generate the CDR encoders now, not on the first frame
                 cdr.encoder(topic.datatype)
             self._worker = BridgeWorker("bridges", self._encode_and_publish, depth=self.cfg.queue,
-                                        policy="block" if mcap is not None else "drop_oldest")
+                                        policy="block" if mcap is not None else "drop_oldest",
+                                        tick=self._check_stale, tick_s=min(0.25, self.stale_after_s / 4))
+
+    def _check_stale(self) -> None:
+        """No frame for ``pipeline.stale_after_s``: publish a fail-safe decision and an all-unknown grid.
+
+        Runs on the bridges thread, repeated every ``stale_after_s`` while it lasts, stamped on the frame
+        clock (the last stamp plus the time since), so a ROS or Foxglove consumer never keeps acting on
+        the last "forward" of a pipeline that stopped seeing.
+        """
+        last = self._last_submit
+        if last is None:
+            return
+        now = time.monotonic()
+        age = now - last[0]
+        if age <= self.stale_after_s or now - self._last_stale_publish < self.stale_after_s:
+            return
+        self._last_stale_publish = now
+        frame = last[2].frame
+        result = FrameResult(frame=frame, decision=Decision.safe_stop(
+            f"perception lost: no fresh frame for {age:.2f} s", rule="perception_lost"))
+        self.stale_published += 1
+        self._encode_and_publish_timed((result, last[1] + int(age * 1e9), True))  # no stale image
 
     def _encode_and_publish(self, item: tuple[FrameResult, int]) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -63,11 +89,12 @@ class BridgesStage:
             self._encode_ms.append((time.perf_counter() - t0) * 1e3)
             self._encode_cpu_ms.append((time.thread_time() - c0) * 1e3)
 
-    def _encode_and_publish_timed(self, item: tuple[FrameResult, int]) -> None:
-        result, ns = item
+    def _encode_and_publish_timed(self, item: tuple[FrameResult, int] | tuple[FrameResult, int, bool]) -> None:
+        result, ns, *stale = item
         cfg = self.cfg
         frame = encode_frame(result, ns, frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
-                             hfov_deg=cfg.camera_hfov_deg, image=cfg.image, jpeg_quality=cfg.jpeg_quality,
+                             hfov_deg=cfg.camera_hfov_deg, image=cfg.image and not stale,
+                             jpeg_quality=cfg.jpeg_quality,
                              grid_shape=self.grid_shape)
         for sink in self.sinks:
             try:
@@ -83,6 +110,7 @@ class BridgesStage:
 
     def __call__(self, result: FrameResult) -> None:
         ns = self.clock(result.frame.timestamp)
+        self._last_submit = (time.monotonic(), ns, result)
         if self._worker is not None:
             if self._wanted():
                 self._worker.submit((result, ns))
@@ -100,7 +128,8 @@ class BridgesStage:
             out["encoder"] = {**self._worker.stats.to_dict(), "no_client": self.no_client,
                               # off the frame loop, on the bridges thread: wall and CPU ms per frame
                               "encode_ms_median": _median(self._encode_ms),
-                              "encode_cpu_ms_median": _median(self._encode_cpu_ms)}
+                              "encode_cpu_ms_median": _median(self._encode_cpu_ms),
+                              "fail_safe_published": self.stale_published}
         for sink in self.sinks:
             out[sink.name] = {**sink.stats(), "errors": self.sink_errors[sink.name],
                               "last_error": self.last_errors.get(sink.name, "")}
