@@ -141,8 +141,17 @@ def test_no_fresh_frame_records_a_fail_safe_decision(tmp_path):
     assert [d["decision"]["rule"] for _, d in decisions[:2]] == ["collision", "collision"]
     stale = decisions[2:]
     assert 1 <= len(stale) <= 3 and all(d["decision"]["rule"] == "perception_lost" for _, d in stale)
-    assert stale[0][0] - decisions[1][0] >= 0.3e9  # stamped on the frame clock, after the last frame
+    assert 0 < stale[0][0] - decisions[1][0] < 1e6  # media clock: stamped just after the last frame
     grids = [d for c, _, _, d in msgs if c.topic == "/clearway/grid"]
     assert set(grids[-1].data) == {-1}
     n_images = sum(c.topic == "/clearway/image/compressed" for c, _, _, _ in msgs)
     assert n_images == 2  # the old image is not republished as if it were new
+    # a live source (frame times on time.monotonic()) is stamped when the fail-safe happens
+    stage = build(cfg.model_copy(update={"bridges": cfg.bridges.model_copy(update={"mcap": str(tmp_path / "l.mcap")})}))
+    t = time.monotonic()
+    stage(make_result(0, t))
+    time.sleep(0.6)
+    stage.close()
+    _, msgs = read_mcap(tmp_path / "l.mcap")
+    times = [rec.log_time for c, _, rec, _ in msgs if c.topic == "/clearway/decision"]
+    assert len(times) >= 2 and times[1] - times[0] >= 0.3e9

@@ -47,7 +47,7 @@ class BridgesStage:
         self.no_client = 0
         self.stale_after_s = config.pipeline.stale_after_s
         self.stale_published = 0
-        self._last_submit: tuple[float, int, FrameResult] | None = None
+        self._last_submit: tuple[float, int, FrameResult, bool] | None = None
         self._last_stale_publish = -float("inf")
         self._final: dict[str, Any] | None = None
         self._encode_ms: collections.deque[float] = collections.deque(maxlen=2000)
@@ -63,9 +63,10 @@ class BridgesStage:
     def _check_stale(self) -> None:
         """No frame for ``pipeline.stale_after_s``: publish a fail-safe decision and an all-unknown grid.
 
-        Runs on the bridges thread, repeated every ``stale_after_s`` while it lasts, stamped on the frame
-        clock (the last stamp plus the time since), so a ROS or Foxglove consumer never keeps acting on
-        the last "forward" of a pipeline that stopped seeing.
+        Runs on the bridges thread, repeated every ``stale_after_s`` while it lasts, so a ROS or Foxglove
+        consumer never keeps acting on the last "forward" of a pipeline that stopped seeing. Stamped on
+        the frame clock: the last stamp plus the time since for live sources, just after the last frame
+        for files (whose media-time stamps may run behind the wall clock).
         """
         last = self._last_submit
         if last is None:
@@ -79,7 +80,10 @@ class BridgesStage:
         result = FrameResult(frame=frame, decision=Decision.safe_stop(
             f"perception lost: no fresh frame for {age:.2f} s", rule="perception_lost"))
         self.stale_published += 1
-        self._encode_and_publish_timed((result, last[1] + int(age * 1e9), True))  # no stale image
+        # a live frame clock (time.monotonic()) is wall time: stamp the fail-safe when it happens; on a media
+        # clock (files) the next frame may be stamped earlier than that, so stamp it just after the last frame
+        ns = last[1] + (int(age * 1e9) if last[3] else 1000 * self.stale_published)
+        self._encode_and_publish_timed((result, ns, True))  # the old image is not republished
 
     def _encode_and_publish(self, item: tuple[FrameResult, int]) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -110,7 +114,8 @@ class BridgesStage:
 
     def __call__(self, result: FrameResult) -> None:
         ns = self.clock(result.frame.timestamp)
-        self._last_submit = (time.monotonic(), ns, result)
+        now = time.monotonic()
+        self._last_submit = (now, ns, result, abs(result.frame.timestamp - now) < 5.0)
         if self._worker is not None:
             if self._wanted():
                 self._worker.submit((result, ns))
