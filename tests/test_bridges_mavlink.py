@@ -155,3 +155,44 @@ def test_bad_connection_is_a_clear_error():
         MavlinkBridge("udpout:14550", hfov_deg=60.0)
     with pytest.raises(OutputError, match="min"):
         MavlinkBridge("udpout:127.0.0.1:14550", hfov_deg=60.0, min_distance_m=5, max_distance_m=2)
+
+
+@pytest.mark.slow
+def test_demo_over_mavlink_sectors_match_the_logged_grids(tmp_path, receiver):
+    """End to end: the stereo demo's per-column nearest distances arrive over MAVLink as its JSONL grids say."""
+    import json
+    import threading
+
+    from click.testing import CliRunner
+
+    from clearway.cli.main import cli
+    from clearway.types import ObstacleGrid
+
+    port, conn = receiver
+    got, stop = [], threading.Event()
+
+    def listen():
+        while not stop.is_set():
+            m = conn.recv_match(type="OBSTACLE_DISTANCE", blocking=True, timeout=0.2)
+            if m is not None:
+                got.append(tuple(m.distances))
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    out = tmp_path / "demo"
+    res = CliRunner().invoke(cli, ["demo", "--out", str(out), "--seconds", "1", "--width", "320",
+                                   "--set", f"bridges.mavlink=udpout:127.0.0.1:{port}",
+                                   "--set", "bridges.mavlink_rate_hz=100"])
+    time.sleep(0.3)
+    stop.set()
+    thread.join(2)
+    assert res.exit_code == 0, res.output
+    frames = [r for r in map(json.loads, (out / "demo.jsonl").read_text().splitlines()) if r["kind"] == "frame"]
+    layout = SectorLayout(60.0)
+    max_cm = round(json.loads((out / "demo.jsonl").read_text().splitlines()[0])["config"]["grid"]["max_range_m"]
+                   * 100)
+    expected = {tuple(sector_distances(ObstacleGrid.from_dict(r["grid"]), layout, 30, max_cm)) for r in frames}
+    measured = [g for g in got if set(g) != {30}]  # leave out fail-safe (blocked) messages
+    assert len(measured) >= len(frames) // 2
+    assert set(measured) <= expected
+    assert any(30 < v < max_cm for g in measured for v in g)  # real stereo distances, not only free/unknown

@@ -22,6 +22,9 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "tts": ("pyttsx3", "gtts"),
     "eval": ("matplotlib", "faster_coco_eval"),
     "dev": ("pytest", "hypothesis", "ruff"),
+    "ros": ("mcap_ros2",),
+    "foxglove": ("foxglove",),
+    "mavlink": ("pymavlink",),
 }
 
 

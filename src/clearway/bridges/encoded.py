@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..types import FrameResult
@@ -21,9 +22,11 @@ class EncodedFrame:
 
 def encode_frame(result: FrameResult, stamp_ns: int, *, frame_id: str, grid_frame_id: str, hfov_deg: float,
                  image: bool = True, jpeg_quality: int = 80, grid_shape: tuple[int, int] | None = None,
-                 extra: str = "ros") -> EncodedFrame:
+                 extra: str = "ros", pause: Callable[[], None] | None = None) -> EncodedFrame:
     """Build and CDR-encode every topic of ``result`` (the JPEG only when ``image``; an all-unknown
-    ``grid_shape`` grid when the frame has none)."""
+    ``grid_shape`` grid when the frame has none). ``pause`` runs between messages: the bridges thread
+    passes ``time.sleep(0)`` there to hand the GIL back to the frame loop between the (pure-Python) CDR
+    encodings instead of holding it for the whole frame."""
     jpeg = encode_jpeg(result.frame.image, jpeg_quality) if image else None
     msgs = frame_messages(result, stamp_ns, frame_id=frame_id, grid_frame_id=grid_frame_id,
                           camera=Camera.for_result(result, hfov_deg), jpeg=jpeg, grid_shape=grid_shape)
@@ -31,4 +34,6 @@ def encode_frame(result: FrameResult, stamp_ns: int, *, frame_id: str, grid_fram
     for key, msg in msgs.items():
         topic = TOPIC_BY_KEY[key]
         out.messages.append((topic, cdr.encode(topic.datatype, msg, extra)))
+        if pause is not None:
+            pause()
     return out

@@ -26,6 +26,10 @@ from .ros_schemas import TOPICS
 from .worker import BridgeWorker
 
 
+def _yield_gil() -> None:
+    time.sleep(0)  # releases the GIL: a waiting frame loop runs now, not after the 5 ms switch interval
+
+
 def _median(values: Any) -> float | None:
     return round(float(statistics.median(values)), 3) if values else None
 
@@ -99,7 +103,7 @@ class BridgesStage:
         frame = encode_frame(result, ns, frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
                              hfov_deg=cfg.camera_hfov_deg, image=cfg.image and not stale,
                              jpeg_quality=cfg.jpeg_quality,
-                             grid_shape=self.grid_shape)
+                             grid_shape=self.grid_shape, pause=_yield_gil)
         for sink in self.sinks:
             try:
                 sink.publish(frame)
@@ -116,13 +120,14 @@ class BridgesStage:
         ns = self.clock(result.frame.timestamp)
         now = time.monotonic()
         self._last_submit = (now, ns, result, abs(result.frame.timestamp - now) < 5.0)
+        if self.mavlink is not None:
+            self.mavlink.submit(result, ns)
+        # the hand-over last: the woken bridges thread then competes with nothing left in this stage
         if self._worker is not None:
             if self._wanted():
                 self._worker.submit((result, ns))
             else:
                 self.no_client += 1
-        if self.mavlink is not None:
-            self.mavlink.submit(result, ns)
 
     def stats(self) -> dict[str, Any]:
         """Per bridge: frames and messages sent, errors; ``encoder``: queued, handled, dropped frames."""
