@@ -175,7 +175,7 @@ def test_demo_over_mavlink_sectors_match_the_logged_grids(tmp_path, receiver):
         while not stop.is_set():
             m = conn.recv_match(type="OBSTACLE_DISTANCE", blocking=True, timeout=0.2)
             if m is not None:
-                got.append(tuple(m.distances))
+                got.append((m.increment_f, tuple(m.distances)))
 
     thread = threading.Thread(target=listen, daemon=True)
     thread.start()
@@ -187,12 +187,14 @@ def test_demo_over_mavlink_sectors_match_the_logged_grids(tmp_path, receiver):
     stop.set()
     thread.join(2)
     assert res.exit_code == 0, res.output
-    frames = [r for r in map(json.loads, (out / "demo.jsonl").read_text().splitlines()) if r["kind"] == "frame"]
-    layout = SectorLayout(60.0)
-    max_cm = round(json.loads((out / "demo.jsonl").read_text().splitlines()[0])["config"]["grid"]["max_range_m"]
-                   * 100)
+    frames = [json.loads(line) for line in (out / "demo.jsonl").read_text().splitlines()]
+    # the sectors span the stereo calibration's field of view, not the 60 degree default
+    hfovs = {round(inc * 72, 3) for inc, _ in got}
+    assert len(hfovs) == 1 and abs(next(iter(hfovs)) - 60.0) > 1
+    layout = SectorLayout(next(iter(hfovs)))
+    max_cm = round(json.loads((out / "summary.json").read_text())["scene"]["range_m"] * 100)  # grid.max_range_m
     expected = {tuple(sector_distances(ObstacleGrid.from_dict(r["grid"]), layout, 30, max_cm)) for r in frames}
-    measured = [g for g in got if set(g) != {30}]  # leave out fail-safe (blocked) messages
+    measured = [g for _, g in got if set(g) != {30}]  # leave out fail-safe (blocked) messages
     assert len(measured) >= len(frames) // 2
     assert set(measured) <= expected
     assert any(30 < v < max_cm for g in measured for v in g)  # real stereo distances, not only free/unknown

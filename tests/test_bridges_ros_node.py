@@ -25,18 +25,20 @@ def test_without_rclpy_the_node_is_a_clear_error():
 @pytest.mark.skipif(REASON is not None, reason=REASON or "")
 def test_node_publishes_the_topics_to_a_subscriber():  # pragma: no cover - needs a ROS 2 install
     import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
     from rosidl_runtime_py.utilities import get_message
 
     from clearway.bridges.stage import build
 
     stage = build(Config.model_validate({"bridges": {"ros_node": True}}))
-    ctx = rclpy.context.Context()
+    ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("clearway_test", context=ctx)
     got = []
     node.create_subscription(get_message("std_msgs/msg/String"), "/clearway/decision", got.append, 10)
     node.create_subscription(get_message("nav_msgs/msg/OccupancyGrid"), "/clearway/grid", got.append, 10)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     deadline = time.monotonic() + 10
     i = 0

@@ -1,6 +1,7 @@
 """``--mavlink udpout:127.0.0.1:14550``: ``OBSTACLE_DISTANCE`` and ``HEARTBEAT`` for ArduPilot / PX4 (``pymavlink``).
 
-**Sectors** (:func:`sector_distances`): the camera's horizontal field of view is spread over the 72
+**Sectors** (:func:`sector_distances`): the camera's horizontal field of view (the stereo calibration's
+when the frame has a disparity, else ``bridges.camera_hfov_deg``) is spread over the 72
 elements of ``distances``: ``increment_f = hfov / 72`` degrees, ``angle_offset = -hfov / 2`` (the left
 edge of element 0, as ArduPilot's reference camera script does), clockwise positive, body frame
 ``MAV_FRAME_BODY_FRD``; the camera looks forward. Element ``j`` is sampled at its centre angle
@@ -33,7 +34,7 @@ import numpy as np
 
 from ..errors import OutputError, require
 from ..types import FrameResult, ObstacleGrid
-from .ros_messages import perception_lost
+from .ros_messages import Camera, perception_lost
 from .worker import BridgeWorker
 
 UINT16_MAX = 65535
@@ -148,6 +149,7 @@ class MavlinkBridge:
         except Exception as exc:
             raise OutputError(f"cannot open MAVLink connection '{connection}': {exc}") from None
         self.connection = connection
+        self.default_hfov_deg = hfov_deg
         self.layout = SectorLayout(hfov_deg)
         self.min_cm, self.max_cm = round(min_distance_m * 100), round(max_distance_m * 100)
         if not 0 < self.min_cm < self.max_cm < UINT16_MAX - 1:
@@ -167,27 +169,32 @@ class MavlinkBridge:
     # --------------------------------------------------------------- frame loop side
 
     def submit(self, result: FrameResult, stamp_ns: int) -> None:
+        """Queue this frame's sectors; the field of view is the stereo calibration's when the frame has one."""
+        hfov = Camera.for_result(result, self.default_hfov_deg).hfov_deg
+        if abs(hfov - self.layout.hfov_deg) > 1e-6:
+            self.layout = SectorLayout(hfov)
         grid = result.grid
         lost = perception_lost(result) or grid is None
         distances = sector_distances(grid, self.layout, self.min_cm, self.max_cm, lost, self.fail_safe)
-        self._worker.submit((stamp_ns, distances, lost))
+        self._worker.submit((stamp_ns, distances, lost, self.layout))
 
     # --------------------------------------------------------------- bridge thread
 
-    def _send(self, stamp_ns: int, distances: np.ndarray) -> None:
+    def _send(self, stamp_ns: int, distances: np.ndarray, layout: SectorLayout | None = None) -> None:
+        layout = layout or self.layout
         self._conn.mav.obstacle_distance_send(
             int(stamp_ns // 1000), self.sensor_type, [int(v) for v in distances], 0, self.min_cm, self.max_cm,
-            float(self.layout.increment_deg), float(self.layout.angle_offset_deg), MAV_FRAME_BODY_FRD)
+            float(layout.increment_deg), float(layout.angle_offset_deg), MAV_FRAME_BODY_FRD)
         self._last_send = time.monotonic()
         self.sent += 1
 
-    def _handle(self, item: tuple[int, np.ndarray, bool]) -> None:
-        stamp_ns, distances, lost = item
+    def _handle(self, item: tuple[int, np.ndarray, bool, SectorLayout]) -> None:
+        stamp_ns, distances, lost, layout = item
         self._last_frame = time.monotonic()
-        if time.monotonic() - self._last_send < self.period_s * 0.999 and not lost:
+        if time.monotonic() - self._last_send < self.period_s * 0.999:
             self.skipped += 1
             return
-        self._send(stamp_ns, distances)
+        self._send(stamp_ns, distances, layout)
         self.fail_safe_sent += lost
 
     def _tick(self) -> None:

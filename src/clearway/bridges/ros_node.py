@@ -37,10 +37,11 @@ class RosNodeBridge:
         if reason is not None:
             raise MissingExtraError(f"the ROS 2 node bridge needs {reason}")
         import rclpy
+        from rclpy.context import Context
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosidl_runtime_py.utilities import get_message
 
-        self._context = rclpy.context.Context()
+        self._context = Context()
         rclpy.init(context=self._context)
         try:
             self._node = rclpy.create_node(node_name, context=self._context)
