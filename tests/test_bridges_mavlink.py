@@ -110,13 +110,18 @@ def test_rate_limit_and_staleness_fail_safe(receiver):
     port, conn = receiver
     bridge = MavlinkBridge(f"udpout:127.0.0.1:{port}", hfov_deg=60.0, rate_hz=5, stale_after_s=0.3)
     try:
+        t0 = time.monotonic()
         for i in range(20):  # 20 frames in ~0.2 s at 5 Hz: most are skipped, never queued without bound
             bridge.submit(make_result(i, i / 100), 1_700_000_000_000_000_000 + i * 10_000_000)
             time.sleep(0.01)
-        time.sleep(0.9)  # no frame for > stale_after_s: the bridge reports blocked sectors on its own
+        time.sleep(0.05)
         stats = bridge.stats()
-        assert stats["sent"] <= 6 and stats["skipped_by_rate"] + stats["dropped"] >= 14
-        assert stats["fail_safe_sent"] >= 1
+        elapsed = time.monotonic() - t0
+        assert stats["sent"] <= elapsed * 5 + 2  # the rate holds however slowly this machine runs
+        # every frame is sent, skipped by the rate or dropped (at most the queue depth of 2 still waiting)
+        assert 18 <= stats["sent"] + stats["skipped_by_rate"] + stats["dropped"] <= 20
+        time.sleep(0.9)  # no frame for > stale_after_s: the bridge reports blocked sectors on its own
+        assert bridge.stats()["fail_safe_sent"] >= 1
         before = bridge.stats()["fail_safe_sent"]
         time.sleep(1.0)
         assert 3 <= bridge.stats()["fail_safe_sent"] - before <= 7  # ~5 Hz while stale, not a flood
