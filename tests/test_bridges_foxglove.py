@@ -126,13 +126,18 @@ def test_no_client_costs_no_encoding_and_a_vanished_client_is_survived():
 def test_a_slow_encoder_drops_oldest_frames_and_counts_them():
     from clearway.bridges.worker import BridgeWorker
 
-    seen = []
-    w = BridgeWorker("t", lambda x: (time.sleep(0.05), seen.append(x)), depth=2)
-    for i in range(20):
+    import threading
+
+    seen, release = [], threading.Event()
+    w = BridgeWorker("t", lambda x: (release.wait(5), seen.append(x)), depth=2)
+    w.submit(0)
+    assert wait_for(lambda: w._queue.empty())  # item 0 is in the (stuck) consumer
+    for i in range(1, 20):
         w.submit(i)
-    w.close(timeout=2.0)
-    assert w.stats.dropped >= 15 and w.stats.submitted == 20
-    assert seen[-1] == 19 and len(seen) + w.stats.dropped == 20  # the newest frames are kept
+    release.set()
+    w.close(timeout=5.0)
+    assert w.stats.submitted == 20 and w.stats.dropped == 17  # 1 being handled + 2 queued kept
+    assert seen == [0, 18, 19]  # the newest frames are kept, the queue never grew
     bad = BridgeWorker("bad", lambda x: 1 / x, depth=4)
     for x in (0, 1, 0):
         bad.submit(x)
