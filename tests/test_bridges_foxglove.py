@@ -124,9 +124,9 @@ def test_no_client_costs_no_encoding_and_a_vanished_client_is_survived():
 
 
 def test_a_slow_encoder_drops_oldest_frames_and_counts_them():
-    from clearway.bridges.worker import BridgeWorker
-
     import threading
+
+    from clearway.bridges.worker import BridgeWorker
 
     seen, release = [], threading.Event()
     w = BridgeWorker("t", lambda x: (release.wait(5), seen.append(x)), depth=2)

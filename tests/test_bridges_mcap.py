@@ -155,3 +155,26 @@ def test_no_fresh_frame_records_a_fail_safe_decision(tmp_path):
     _, msgs = read_mcap(tmp_path / "l.mcap")
     times = [rec.log_time for c, _, rec, _ in msgs if c.topic == "/clearway/decision"]
     assert len(times) >= 2 and times[1] - times[0] >= 0.3e9
+
+
+def test_rosbags_rosbag2_reader_opens_the_file_as_a_bag(tmp_path):
+    """rosbags' rosbag2 reader (bag tooling, like ``ros2 bag``) opens the bare .mcap: topics, types, counts, QoS."""
+    pytest.importorskip("rosbags.rosbag2")
+    from rosbags.rosbag2 import Reader
+
+    path, _ = record(tmp_path, [make_result(i, i * 0.1) for i in range(4)])
+    summary, _ = read_mcap(path)
+    store = rosbags_decoder(summary.schemas.values())
+    with Reader(path) as bag:
+        conns = {c.topic: c for c in bag.connections}
+        assert {t: c.msgtype for t, c in conns.items()} == TYPES
+        assert {c.msgcount for c in conns.values()} == {4}
+        qos = {t: c.ext.offered_qos_profiles[0].reliability.name for t, c in conns.items()}
+        assert qos["/clearway/image/compressed"] == "BEST_EFFORT" and qos["/clearway/grid"] == "RELIABLE"
+        n = 0
+        for conn, timestamp, raw in bag.messages():
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == "/clearway/decision":
+                assert json.loads(msg.data)["stamp_ns"] == timestamp
+            n += 1
+    assert n == 4 * len(TOPICS)

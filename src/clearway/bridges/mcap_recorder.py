@@ -4,7 +4,7 @@ Foxglove opens the file as it is; ``ros2 bag play out.mcap`` (rosbag2 with the M
 Iron and later, or Humble with ``-s mcap``) plays it. Every message's log and publish time is its
 frame's stamp (Unix ns). Chunks are zstd-compressed (``bridges.mcap_compression``); the file is
 indexed and valid only after :meth:`McapRecorder.close` (the run loop closes it on every exit path,
-Ctrl-C included).
+Ctrl-C included). Channels carry the ``offered_qos_profiles`` metadata the ``ros2`` profile asks for.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 from ..errors import OutputError, require
 from .encoded import EncodedFrame
-from .ros_schemas import TOPICS, Topic, msgdef
+from .ros_schemas import TOPICS, Topic, msgdef, offered_qos_profiles
 
 
 class McapRecorder:
@@ -51,7 +51,8 @@ class McapRecorder:
         if topic.key not in self._channels:
             schema_id = self._writer.register_schema(topic.datatype, "ros2msg", msgdef(topic.datatype).encode())
             self._channels[topic.key] = self._writer.register_channel(
-                topic=topic.name(self.prefix), message_encoding="cdr", schema_id=schema_id)
+                topic=topic.name(self.prefix), message_encoding="cdr", schema_id=schema_id,
+                metadata={"offered_qos_profiles": offered_qos_profiles(topic.reliable)})
             self._sequence[topic.key] = 0
         return self._channels[topic.key]
 

@@ -56,7 +56,7 @@ class RosNodeBridge:
             except (ModuleNotFoundError, AttributeError, ValueError):
                 self.missing.append(t.datatype)
                 continue
-            reliability = ReliabilityPolicy.BEST_EFFORT if t.key == "image" else ReliabilityPolicy.RELIABLE
+            reliability = ReliabilityPolicy.RELIABLE if t.reliable else ReliabilityPolicy.BEST_EFFORT
             self._publishers[t.key] = self._node.create_publisher(
                 msg_type, t.name(prefix), QoSProfile(depth=depth, reliability=reliability))
         if self.missing:

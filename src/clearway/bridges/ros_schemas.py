@@ -104,6 +104,20 @@ def msgdef(datatype: str) -> str:
     return "\n".join(parts) + "\n"
 
 
+_INFINITE = "{sec: 2147483647, nsec: 4294967295}"
+
+
+def offered_qos_profiles(reliable: bool, depth: int = 5) -> str:
+    """The ``offered_qos_profiles`` channel metadata of the MCAP ``ros2`` profile (rosbag2's YAML).
+
+    Keep-last ``depth``, volatile, reliable (1) or best effort (2), no deadline / lifespan / lease: what
+    the rclpy node offers, so ``ros2 bag play`` republishes with the same QoS.
+    """
+    return (f"- history: 1\n  depth: {depth}\n  reliability: {1 if reliable else 2}\n  durability: 2\n"
+            f"  deadline: {_INFINITE}\n  lifespan: {_INFINITE}\n  liveliness: 1\n"
+            f"  liveliness_lease_duration: {_INFINITE}\n  avoid_ros_namespace_conventions: false\n")
+
+
 @dataclass(frozen=True)
 class Topic:
     """One published topic: its name under the prefix, ROS 2 type and what it carries."""
@@ -115,6 +129,11 @@ class Topic:
 
     def name(self, prefix: str) -> str:
         return prefix.rstrip("/") + "/" + self.suffix
+
+    @property
+    def reliable(self) -> bool:
+        """Best effort for the camera image (the newest frame matters), reliable for the rest."""
+        return self.key != "image"
 
 
 TOPICS: tuple[Topic, ...] = (
