@@ -9,6 +9,7 @@ slow one; a client that goes away just stops receiving.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from ..errors import OutputError, require
@@ -54,14 +55,22 @@ class FoxgloveBridge:
         }
         self.messages = 0
         self.frames = 0
+        self._wanted, self._wanted_at = False, -float("inf")
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
-    def wanted(self) -> bool:
-        """Whether any client is subscribed to any topic (frames are not encoded for nobody)."""
-        return any(ch.has_sinks() for ch in self._channels.values())
+    def wanted(self, max_age_s: float = 0.0) -> bool:
+        """Whether any client is subscribed to any topic (frames are not encoded for nobody).
+
+        ``max_age_s`` > 0 reuses an answer at most that old (the frame loop asks once per frame).
+        """
+        now = time.monotonic()
+        if max_age_s <= 0 or now - self._wanted_at > max_age_s:
+            self._wanted = any(ch.has_sinks() for ch in self._channels.values())
+            self._wanted_at = now
+        return self._wanted
 
     def publish(self, frame: EncodedFrame) -> None:
         if self._server is None:

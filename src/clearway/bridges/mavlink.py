@@ -169,14 +169,8 @@ class MavlinkBridge:
     # --------------------------------------------------------------- frame loop side
 
     def submit(self, result: FrameResult, stamp_ns: int) -> None:
-        """Queue this frame's sectors; the field of view is the stereo calibration's when the frame has one."""
-        hfov = Camera.for_result(result, self.default_hfov_deg).hfov_deg
-        if abs(hfov - self.layout.hfov_deg) > 1e-6:
-            self.layout = SectorLayout(hfov)
-        grid = result.grid
-        lost = perception_lost(result) or grid is None
-        distances = sector_distances(grid, self.layout, self.min_cm, self.max_cm, lost, self.fail_safe)
-        self._worker.submit((stamp_ns, distances, lost, self.layout))
+        """Queue the frame; its sectors are computed on the bridge's thread, not on the frame loop."""
+        self._worker.submit((stamp_ns, result))
 
     # --------------------------------------------------------------- bridge thread
 
@@ -188,13 +182,19 @@ class MavlinkBridge:
         self._last_send = time.monotonic()
         self.sent += 1
 
-    def _handle(self, item: tuple[int, np.ndarray, bool, SectorLayout]) -> None:
-        stamp_ns, distances, lost, layout = item
+    def _handle(self, item: tuple[int, FrameResult]) -> None:
+        stamp_ns, result = item
         self._last_frame = time.monotonic()
         if time.monotonic() - self._last_send < self.period_s * 0.999:
             self.skipped += 1
             return
-        self._send(stamp_ns, distances, layout)
+        # the field of view is the stereo calibration's when the frame has one
+        hfov = Camera.for_result(result, self.default_hfov_deg).hfov_deg
+        if abs(hfov - self.layout.hfov_deg) > 1e-6:
+            self.layout = SectorLayout(hfov)
+        lost = perception_lost(result) or result.grid is None
+        distances = sector_distances(result.grid, self.layout, self.min_cm, self.max_cm, lost, self.fail_safe)
+        self._send(stamp_ns, distances, self.layout)
         self.fail_safe_sent += lost
 
     def _tick(self) -> None:

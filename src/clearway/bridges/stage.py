@@ -114,7 +114,7 @@ class BridgesStage:
     def _wanted(self) -> bool:
         if self.mcap is not None or self.ros_node is not None:
             return True
-        return self.foxglove is not None and self.foxglove.wanted()
+        return self.foxglove is not None and self.foxglove.wanted(max_age_s=0.25)
 
     def __call__(self, result: FrameResult) -> None:
         ns = self.clock(result.frame.timestamp)
