@@ -130,7 +130,8 @@ def _kitti(width: int = 640):
 def test_dead_right_camera_never_far_never_safe_and_stops_for_in_path_cars():
     left, _ = _kitti()
     cfg = load_config(preset="vehicle", overrides={"stereo": {"calibration": str(shared_path(*KITTI, "calib",
-                                                                                              "000107.txt"))}})
+                                                                                              "000107.txt"))},
+                                                   "camera": {"enabled": False}})  # no monocular geometry
     with Pipeline.from_config(cfg) as pipe:
         r = pipe(Frame(left, right=np.zeros_like(left)))
     assert len(r.detections) >= 5
@@ -141,6 +142,19 @@ def test_dead_right_camera_never_far_never_safe_and_stops_for_in_path_cars():
     assert r.decision.action is Action.STOP and r.decision.rule == "stereo_down"
     assert "right camera" in r.decision.reasons[0]
     assert r.extras["health"]["right"]["kind"] == "black"
+
+
+def test_dead_right_camera_falls_back_to_monocular_geometry():
+    left, _ = _kitti()
+    cfg = load_config(preset="vehicle", overrides={"stereo": {"calibration": str(shared_path(*KITTI, "calib",
+                                                                                              "000107.txt"))}})
+    with Pipeline.from_config(cfg) as pipe:
+        r = pipe(Frame(left, right=np.zeros_like(left)))
+    assert r.extras["health"]["right"]["kind"] == "black"
+    tiers = set(r.detections.data["tier"].tolist())
+    assert tiers and "unknown" not in tiers and np.isfinite(r.detections.distance_m).all()
+    assert r.decision.action is not Action.FORWARD
+    assert any("monocular geometry" in x for x in r.decision.reasons), r.decision.reasons
 
 
 def test_dead_right_camera_with_mono_depth_falls_back_to_it():

@@ -266,8 +266,9 @@ def stereo_down(result: FrameResult, config: Any = None) -> Decision:
     """The decision when the right camera is unusable (stereo down) and the left one still sees.
 
     With monocular depth on the frame (``result.depth`` not from stereo) the decision stands: distances
-    come from it. Without, an object in the path (reasoning's Center zone) is a STOP with the reason,
-    and FORWARD becomes CAUTION: nothing can be judged near or far.
+    come from it. Without, an object in the path (reasoning's Center zone) whose distance is unknown is a
+    STOP with the reason (an in-path object with a monocular-geometry distance keeps the decision), and
+    FORWARD becomes CAUTION: the stereo obstacle map is gone, so free space cannot be judged.
     """
     decision = result.decision
     why = result.extras.get("stereo_down", "right camera unusable")
@@ -287,6 +288,13 @@ def stereo_down(result: FrameResult, config: Any = None) -> Decision:
             in_path = [i for i, x in enumerate(cx) if left <= x <= right]
         else:
             in_path = [i for i, z in enumerate(zones) if str(z) == "center"]
+        # the stereo stages do not run while stereo is down: a finite distance is a monocular geometry one
+        dist = dets.distance_m
+        known = [] if dist is None else [i for i in in_path if np.isfinite(dist[i])]
+        if known and len(known) == len(in_path):
+            decision = Decision(decision.action, decision.message, (*decision.reasons, f"stereo down ({why}): "
+                                "distances from monocular geometry"), decision.severity, decision.rule)
+        in_path = [i for i in in_path if i not in known]
     if in_path:
         names = dets.class_name
         objs = ", ".join(f"{names[i]} #{i}" for i in in_path)
