@@ -17,10 +17,15 @@ from conftest import shared_path
 GEOM = (500.0, 0.1)  # focal px, baseline m
 
 
-def test_seed_defaults():
+def test_defaults():
     p = sgbm_params(StereoConfig())
     assert (p["blockSize"], p["P1"], p["P2"]) == (5, 8 * 3 * 5**2, 32 * 3 * 5**2)
-    assert (p["uniquenessRatio"], p["speckleWindowSize"], p["speckleRange"]) == (10, 100, 32)
+    assert sgbm_params(StereoConfig(), channels=1)["P1"] == 8 * 5**2  # grey input: P1/P2 per channel count
+    # speckle window 0.06 % of the image (138 px at 640x360), range 2 px
+    assert (p["uniquenessRatio"], p["speckleWindowSize"], p["speckleRange"]) == (10, 138, 2)
+    assert sgbm_params(StereoConfig(), image_size=(1280, 720))["speckleWindowSize"] == 553
+    c = StereoConfig()
+    assert (c.mode, c.grayscale, c.lr_check, c.num_disparities) == ("3way", True, True, "auto")
     assert sgbm_params(StereoConfig(num_disparities=64), scale=0.5)["numDisparities"] == 32
     assert sgbm_params(StereoConfig(p1=10, p2=99), channels=1)["P1"] == 10
 
@@ -52,7 +57,8 @@ def test_lr_check_removes_occluded_strip():
     d_true = np.full((120, 240), 8.0, np.float32)
     d_true[30:90, 120:180] = 24.0
     left, right = shifted_pair(d_true, seed=5)
-    plain = StereoMatcher(*GEOM, config=StereoConfig(num_disparities=32, disp12_max_diff=-1)).raw(left, right)
+    plain = StereoMatcher(*GEOM, config=StereoConfig(num_disparities=32, disp12_max_diff=-1,
+                                                     lr_check=False)).raw(left, right)
     lr = StereoMatcher(*GEOM, config=StereoConfig(num_disparities=32, disp12_max_diff=-1, lr_check=True)).raw(left,
                                                                                                                right)
     bad_plain = plain[1] & (np.abs(plain[0] - d_true) > 2)

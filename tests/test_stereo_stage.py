@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from clearway.config import load_config
-from clearway.errors import CalibrationError, InputError
+from clearway.errors import CalibrationError
 from clearway.pipeline import FunctionStage, Pipeline
 from clearway.stereo.obstacles import fit_ground, ground_from_geometry, height_above_ground, obstacle_map
 from clearway.stereo.stage import build_collision, build_disparity, build_distance
@@ -128,7 +128,7 @@ def test_calibrated_size_mismatch_and_scaling(tmp_path):
     build_disparity(cfg)(r)  # same aspect: the calibration is scaled, f and doffs halve
     assert r.disparity.focal_px == pytest.approx(1038.018 / 2, rel=0.01)
     assert r.disparity.doffs == pytest.approx(53.271 / 2, rel=0.01)
-    with pytest.raises(InputError, match="718x496"):
+    with pytest.raises(CalibrationError, match="718x496.*aspect"):  # a crop: no rescale can fix it
         build_disparity(cfg)(FrameResult(Frame(left[:, :600], right=right[:, :600])))
     # KITTI object calib files carry no image size: other KITTI sizes are crops, not rescaled
     f = _kitti_frame()

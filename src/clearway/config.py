@@ -93,33 +93,67 @@ class DepthConfig(_Section):
 
 
 class StereoConfig(_Section):
-    """Stereo disparity and metric distance (see ``clearway.stereo``). Defaults are seed 004's tuned SGBM."""
+    """Stereo disparity and metric distance (see ``clearway.stereo``, docs/stereo.md).
+
+    Defaults (issue #18, measured in docs/stereo.md): SGBM 3-way on grey images, P1/P2 = 8/32 * channels
+    * block_size^2, speckle window 0.06 % of the image, SGBM's internal + an explicit left-right check,
+    disparity range from the calibration or from ``min_distance_m``.
+    """
 
     enabled: bool = False
+    method: Literal["sgbm", "hitnet", "anynet"] = Field(
+        "sgbm", description="disparity backend: OpenCV SGBM, or a learned network through ONNX Runtime")
+    model: str | None = Field(None, description="learned backend: ONNX file (None = the shared model for the method)")
+    learned_validity: Literal["photometric", "lr", "none"] = Field(
+        "photometric", description="learned backend validity: photometric check (cheap), left-right check "
+        "(second inference on the mirrored pair) or none (only out-of-frame pixels are invalid)")
+    learned_max_photo_error: float = Field(
+        0.1, gt=0, le=1, description="photometric check: max 5x5 mean |I_left - I_right(x - d)|, share of the grey "
+        "range (occluded and mismatched pixels fail)")
+    learned_max_side: int | None = Field(
+        None, ge=64, description="hitnet: downscale so the longer side is at most this (None = native size)")
     calibration: str | None = Field(None, description="calibration file (OpenCV YAML/JSON, KITTI, Middlebury)")
-    focal_px: float | None = Field(None, gt=0, description="rectified focal length if no calibration file, px")
+    focal_px: float | None = Field(None, gt=0, description="rectified focal length if no calibration file, px "
+                                   "(at the captured frame size)")
     baseline_m: float | None = Field(None, gt=0, description="stereo baseline if no calibration file, metres")
+    min_baseline_m: float = Field(0.01, gt=0, description="a calibration with a shorter baseline is refused")
+    max_baseline_m: float = Field(2.0, gt=0, description="a calibration with a longer baseline is refused")
     rectified: bool = Field(True, description="frames are already rectified; False = rectify with the calibration")
     check_rectified: bool = Field(True, description="on the first frame, reject a pair whose rows disagree")
     max_row_offset_px: float = Field(2.0, gt=0, description="median |dy| of matches above this = not rectified")
-    mode: Literal["sgbm", "3way", "hh", "hh4"] = "sgbm"
+    mode: Literal["sgbm", "3way", "hh", "hh4"] = "3way"
     min_disparity: int = 0
-    num_disparities: int = Field(64, ge=16, multiple_of=16)
+    num_disparities: int | Literal["auto"] = Field(
+        "auto", description="SGBM range (multiple of 16) or auto = the calibration's ndisp, else "
+        "f*B/min_distance_m - doffs, rounded up to 16")
+    min_distance_m: float = Field(2.0, gt=0, description="nearest distance of interest, metres (auto range)")
+    max_auto_disparities: int = Field(256, ge=16, multiple_of=16, description="cap of the auto range")
     block_size: int = Field(5, ge=1)
-    p1: int | None = Field(None, description="default 8*3*block_size^2")
-    p2: int | None = Field(None, description="default 32*3*block_size^2")
+    p1: int | None = Field(None, description="default 8*channels*block_size^2")
+    p2: int | None = Field(None, description="default 32*channels*block_size^2")
     uniqueness_ratio: int = Field(10, ge=0)
-    speckle_window_size: int = Field(100, ge=0)
-    speckle_range: int = Field(32, ge=0)
+    speckle_window_size: int | Literal["auto"] = Field(
+        "auto", description="speckle filter: regions smaller than this are removed (px); auto = 0.06 % of the image")
+    speckle_range: int = Field(2, ge=0, description="max disparity step inside a speckle region, px")
     disp12_max_diff: int = 1
     pre_filter_cap: int = 63
-    grayscale: bool = Field(False, description="match on grey images (P1/P2 defaults then use 1 channel)")
+    grayscale: bool = Field(True, description="match on grey images (P1/P2 defaults then use 1 channel)")
     downscale: float = Field(1.0, gt=0, le=1, description="match at this scale, rescale the disparity")
-    lr_check: bool = Field(False, description="left-right consistency check (second SGBM pass, flipped)")
+    lr_check: bool = Field(True, description="left-right consistency check (second SGBM pass, mirrored)")
     lr_max_diff: float = Field(1.0, gt=0, description="max |d_left - d_right| in px for the left-right check")
-    wls: bool = Field(False, description="WLS filtering (needs opencv-contrib: cv2.ximgproc)")
+    wls: bool = Field(False, description="WLS filtering (cv2.ximgproc) with its confidence map")
     wls_lambda: float = Field(8000.0, gt=0)
     wls_sigma: float = Field(1.5, gt=0)
+    wls_min_confidence: float = Field(0.5, ge=0, le=1, description="WLS pixels below this confidence are invalid")
+    median_filter: int = Field(0, ge=0, le=5, description="median filter of the valid disparities (0 = off, 3, 5)")
+
+    @field_validator("num_disparities")
+    @classmethod
+    def _nd16(cls, v):
+        if v != "auto" and (int(v) < 16 or int(v) % 16):
+            raise ValueError("num_disparities must be 'auto' or a multiple of 16 (>= 16)")
+        return v
+
     box_shrink: float = Field(0.5, gt=0, le=1, description="per-object distance from the central part of the box")
     min_valid_px: int = Field(20, ge=1, description="fewer valid disparities in the box = unknown distance")
     obstacles: bool = Field(True, description="compute the stereo obstacle map (pixels above the ground)")

@@ -76,6 +76,9 @@ class Frame:
         timestamp: seconds; media time for files, ``time.monotonic()`` for live sources.
         right: optional right image of a rectified stereo pair, same shape as ``image``.
         source: free-form name of the source (path, URL, camera index).
+        native_size: ``(width, height)`` in pixels as captured, when the source resized the frame
+            (``source.target_width``); ``None`` = the image is at its captured size. Stereo uses it to
+            rescale a calibration that carries no image size of its own.
     """
 
     image: np.ndarray
@@ -83,6 +86,7 @@ class Frame:
     timestamp: float = 0.0
     right: np.ndarray | None = None
     source: str = ""
+    native_size: tuple[int, int] | None = None
 
     def __post_init__(self) -> None:
         self.image = validate_image(self.image, "image")
@@ -326,6 +330,8 @@ class Disparity:
         focal_px: focal length of the rectified left camera, pixels.
         baseline_m: stereo baseline, metres (> 0).
         doffs: disparity offset in pixels (Middlebury's ``doffs``; 0 for KITTI and most rigs).
+        num_disparities: the searched range in px (``None`` = not known); a disparity at its top may be
+            a nearer scene clipped to the range.
     """
 
     values: np.ndarray
@@ -333,6 +339,7 @@ class Disparity:
     focal_px: float
     baseline_m: float
     doffs: float = 0.0
+    num_disparities: int | None = None
 
     def __post_init__(self) -> None:
         self.values = np.asarray(self.values, dtype=np.float32)

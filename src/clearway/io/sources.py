@@ -348,13 +348,16 @@ class Source:
             left, right = split_side_by_side(raw)
         else:
             left, right = raw, None
+        native = (int(left.shape[1]), int(left.shape[0]))
         left = resize_to_width(left, self.target_width)
         if right is not None:
             right = resize_to_width(right, self.target_width)
         if self.grayscale:
             left = to_gray(left)
             right = None if right is None else to_gray(right)
-        return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name)
+        resized = native != (int(left.shape[1]), int(left.shape[0]))
+        return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name,
+                     native_size=native if resized else None)
 
     def frames(self) -> Iterator[Frame]:
         """Yield frames until the source ends or :meth:`close` is called.

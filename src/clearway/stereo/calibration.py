@@ -13,11 +13,23 @@ Formats read by :func:`load_calibration` (auto-detected from the content):
 * Middlebury ``calib.txt`` (``cam0``, ``cam1``, ``doffs``, ``baseline`` in mm).
 
 Rectified formats give ``R = I``, zero distortion and ``rectified = True``.
+
+**Image size.** Every calibration belongs to one image size. Formats that carry none (KITTI object)
+load with ``size_known = False``; :meth:`StereoCalibration.with_image_size` fixes it from the first
+frame as captured (before any resize). :meth:`StereoCalibration.rescaled` gives the same rig at
+another frame size (focal length, principal point and ``doffs`` scale; the baseline does not).
+
+**Plausibility** (:func:`check_plausible`, run by :func:`load_calibration`): the baseline must lie in
+1 cm - 2 m (``min_baseline_m`` / ``max_baseline_m``, config ``stereo.min_baseline_m`` /
+``stereo.max_baseline_m``) and the focal length between 0.05 and 12 image widths (a horizontal field of
+view of about 5-170 degrees); otherwise a :class:`CalibrationError` names the file and the value.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,8 +53,9 @@ class StereoCalibration:
         doffs: disparity offset, px (Middlebury ``cx1 - cx0``); ``Z = f*B/(d + doffs)``.
         source: file and format it was read from.
         notes: remarks made while loading (e.g. which baseline was trusted).
-        size_known: False when the file has no image size (KITTI object): frames of any size are
-            accepted as crops of the same rectified camera and the intrinsics are not rescaled.
+        size_known: False when the file has no image size (KITTI object); :meth:`with_image_size`
+            sets it from the first frame as captured.
+        ndisp: disparity range the file states (Middlebury ``ndisp``) at ``image_size``, px; ``None``.
     """
 
     K1: np.ndarray
@@ -57,6 +70,7 @@ class StereoCalibration:
     source: str = ""
     notes: list[str] = field(default_factory=list)
     size_known: bool = True
+    ndisp: int | None = None
 
     def __post_init__(self) -> None:
         self.K1 = _mat(self.K1, (3, 3), "K1")
@@ -106,13 +120,60 @@ class StereoCalibration:
         return self._rect
 
     def scaled(self, sx: float, sy: float | None = None) -> StereoCalibration:
-        """The same rig for images resized by ``sx`` (and ``sy``); intrinsics and doffs scale, T does not."""
+        """The same rig for images resized by ``sx`` (and ``sy``); intrinsics and doffs scale, T does not.
+
+        Pixel-centre convention (as ``cv2.resize``): ``c' = (c + 0.5) * s - 0.5`` for the principal
+        point, ``f' = f * s``, ``doffs' = doffs * sx``; ``ndisp`` scales with ``sx`` (rounded up).
+        """
         sy = sx if sy is None else sy
-        S = np.diag([sx, sy, 1.0])
+        S = np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1.0]])
         w, h = self.image_size
-        return StereoCalibration(S @ self.K1, self.D1, S @ self.K2, self.D2, self.R, self.T,
+        K1, K2 = S @ self.K1, S @ self.K2
+        return StereoCalibration(K1, self.D1, K2, self.D2, self.R, self.T,
                                  (round(w * sx), round(h * sy)), self.rectified, self.doffs * sx, self.source,
-                                 [*self.notes, f"scaled by {sx:g} x {sy:g}"], self.size_known)
+                                 [*self.notes, f"scaled by {sx:g} x {sy:g}"], self.size_known,
+                                 None if self.ndisp is None else math.ceil(self.ndisp * sx))
+
+    def rescaled(self, width: int, height: int, aspect_tolerance: float = 0.01) -> StereoCalibration:
+        """The same rig for frames resized to ``width x height`` pixels (the public resize API).
+
+        Raises :class:`CalibrationError` when the size is unknown (call :meth:`with_image_size` first)
+        or the aspect ratio differs by more than ``aspect_tolerance`` (a calibration for another
+        camera mode or a crop, which no rescale can fix).
+        """
+        if not self.size_known:
+            raise CalibrationError(f"calibration {self.source or ''} has no image size: call "
+                                   f"with_image_size(width, height) with the size of the frames as captured")
+        w, h = self.image_size
+        width, height = int(width), int(height)
+        if (width, height) == (w, h):
+            return self
+        sx, sy = width / w, height / h
+        if abs(sx - sy) > aspect_tolerance * max(sx, sy):
+            raise CalibrationError(f"frames are {width}x{height} but the calibration ({self.source or 'given'}) is "
+                                   f"for {w}x{h}: the aspect ratio differs ({width / height:.3f} vs {w / h:.3f}), "
+                                   f"so it is for another resolution or a crop; calibrate at this size")
+        return self.scaled(sx, sy)
+
+    def with_image_size(self, width: int, height: int) -> StereoCalibration:
+        """This calibration with its image size fixed to ``width x height`` (the frames as captured).
+
+        For formats without a size (KITTI object). Refuses a size the intrinsics cannot belong to:
+        the principal point must lie in the central 60 % of the image (a calibration made for a
+        larger frame put on a resized one has ``cx`` near or beyond the right edge).
+        """
+        width, height = int(width), int(height)
+        cx, cy = float(self.K1[0, 2]), float(self.K1[1, 2])
+        if not (abs(cx - width / 2) <= 0.3 * width and abs(cy - height / 2) <= 0.3 * height):
+            raise CalibrationError(
+                f"calibration {self.source or ''}: principal point ({cx:.1f}, {cy:.1f}) px does not fit "
+                f"{width}x{height} frames (it must lie in the central 60 % of the image): the calibration is "
+                f"for another resolution; give the frames at their captured size or a calibration with an "
+                f"image size")
+        out = dataclasses.replace(self, image_size=(width, height), size_known=True,
+                                  notes=[*self.notes, f"image size {width}x{height} from the first frame"])
+        check_plausible(out)
+        return out
 
     # ------------------------------------------------------------------ checks
 
@@ -168,6 +229,39 @@ class StereoCalibration:
             fs.write("rms_px", float(rms))
         fs.release()
         return path
+
+
+# --------------------------------------------------------------------------- plausibility
+
+MIN_BASELINE_M = 0.01
+MAX_BASELINE_M = 2.0
+FOCAL_WIDTHS = (0.05, 12.0)  # f / width: horizontal field of view about 170 .. 5 degrees
+
+
+def check_plausible(calib: StereoCalibration, min_baseline_m: float = MIN_BASELINE_M,
+                    max_baseline_m: float = MAX_BASELINE_M) -> StereoCalibration:
+    """Raise :class:`CalibrationError` (naming the file and the value) for an implausible rig.
+
+    * baseline outside ``[min_baseline_m, max_baseline_m]`` (default 1 cm - 2 m: phone and
+      glasses rigs to wide vehicle rigs; a value 1000x off is a mm/m mix-up);
+    * focal length outside 0.05-12 image widths (only when the image size is known).
+    """
+    src = calib.source or "calibration"
+    b = calib.baseline_m
+    if not (min_baseline_m <= b <= max_baseline_m):
+        hint = " (translation in mm instead of m?)" if b > max_baseline_m * 100 else ""
+        raise CalibrationError(f"{src}: stereo baseline {b:.4g} m is outside the plausible {min_baseline_m:g}-"
+                               f"{max_baseline_m:g} m{hint}; set stereo.min_baseline_m / stereo.max_baseline_m "
+                               f"if the rig really is that size")
+    if calib.size_known:
+        w = calib.image_size[0]
+        for name, K in (("K1", calib.K1), ("K2", calib.K2)):
+            f = float(K[0, 0])
+            if not (FOCAL_WIDTHS[0] * w <= f <= FOCAL_WIDTHS[1] * w):
+                raise CalibrationError(f"{src}: focal length {f:g} px ({name}) is implausible for {w}-px wide "
+                                       f"images (expected {FOCAL_WIDTHS[0] * w:g}-{FOCAL_WIDTHS[1] * w:g} px): the "
+                                       f"calibration is for another resolution or corrupt")
+    return calib
 
 
 # --------------------------------------------------------------------------- helpers
@@ -302,8 +396,9 @@ def load_middlebury(path: str | Path) -> StereoCalibration:
         raise CalibrationError(f"{path}: not a Middlebury calib.txt (needs cam0, cam1, baseline, width, height): "
                                f"{exc}") from None
     doffs = float(vals["doffs"]) if "doffs" in vals else float(K1[0, 2] - K0[0, 2])
+    ndisp = int(float(vals["ndisp"])) if "ndisp" in vals else None
     return StereoCalibration(K0, np.zeros(5), K1, np.zeros(5), np.eye(3), [-baseline_m, 0, 0], size,
-                             rectified=True, doffs=doffs, source=f"{path} (Middlebury)")
+                             rectified=True, doffs=doffs, source=f"{path} (Middlebury)", ndisp=ndisp)
 
 
 _ALIASES = {
@@ -415,9 +510,12 @@ def detect_format(path: str | Path) -> str:
                            f"KITTI raw calib_cam_to_cam or Middlebury calib.txt)")
 
 
-def load_calibration(path: str | Path, **options: Any) -> StereoCalibration:
-    """Read a stereo calibration in any supported format (auto-detected) and validate it."""
+def load_calibration(path: str | Path, *, min_baseline_m: float = MIN_BASELINE_M,
+                     max_baseline_m: float = MAX_BASELINE_M, **options: Any) -> StereoCalibration:
+    """Read a stereo calibration in any supported format (auto-detected), validate it and check that
+    it is plausible (:func:`check_plausible`: baseline in ``[min_baseline_m, max_baseline_m]``, focal
+    length vs image size). ``options`` go to the format's reader (e.g. ``image_size`` for KITTI object)."""
     fmt = detect_format(path)
     loader = {"opencv": load_opencv, "kitti_object": load_kitti_object, "kitti_raw": load_kitti_raw,
               "middlebury": load_middlebury}[fmt]
-    return loader(path, **options)
+    return check_plausible(loader(path, **options), min_baseline_m, max_baseline_m)

@@ -1,11 +1,15 @@
-"""Dense disparity with OpenCV StereoSGBM (seed 004 §3.2 tuned parameters).
+"""Dense disparity with OpenCV StereoSGBM, left-right check and optional WLS filtering.
 
-Defaults (seed 004): ``blockSize = 5``, ``P1 = 8*3*5^2 = 600``, ``P2 = 32*3*5^2 = 2400``,
-``uniquenessRatio = 10``, ``speckleWindowSize = 100``, ``speckleRange = 32``; everything comes from
-:class:`~clearway.config.StereoConfig`. Output disparity is in **left-image pixels at the input
-resolution** (``x_left - x_right``); pixels SGBM could not match (``minDisparity - 1``), the left
-strip without a full search range, and pixels rejected by the optional left-right check are
-``valid = False`` and never become depth.
+Defaults (issue #18, measured against plain SGBM in docs/stereo.md): ``MODE_SGBM_3WAY`` on grey
+images, ``blockSize = 5``, ``P1 = 8*cn*5^2``, ``P2 = 32*cn*5^2`` (``cn`` = channels matched, 1 for
+grey), ``uniquenessRatio = 10``, speckle filter over regions smaller than 0.06 % of the image with
+a 2 px range, and a left-right consistency check (1 px). SGBM's own parabolic sub-pixel fit gives
+1/16 px disparities. The disparity range is :func:`disparity_range`: the calibration's ``ndisp``
+(Middlebury) or ``d_max = f*B/min_distance_m - doffs`` rounded up to 16. Output disparity is in
+**left-image pixels at the input resolution** (``x_left - x_right``); pixels SGBM could not match,
+the left strip without a full search range, pixels failing the left-right check and (with WLS)
+pixels below ``wls_min_confidence`` are ``valid = False`` and never become depth: no hole is
+filled, so an occlusion never gets an invented depth.
 """
 
 from __future__ import annotations
@@ -33,10 +37,47 @@ def has_ximgproc() -> bool:
     return hasattr(cv2, "ximgproc")
 
 
-def sgbm_params(config: StereoConfig, channels: int = 3, scale: float = 1.0) -> dict[str, Any]:
-    """Keyword arguments for ``cv2.StereoSGBM_create`` from the config (P1/P2 default to 8/32*cn*bs^2)."""
+SPECKLE_SHARE = 6e-4  # speckle_window_size = "auto": a blob under 0.06 % of the image (138 px at 640x360)
+
+
+def ceil16(x: float) -> int:
+    """``x`` rounded up to a multiple of 16 (at least 16)."""
+    return int(16 * math.ceil(max(float(x), 16.0) / 16.0 - 1e-9))
+
+
+def disparity_range(config: StereoConfig, focal_px: float, baseline_m: float, doffs: float = 0.0,
+                    ndisp: int | None = None) -> int:
+    """Number of disparities to search (a multiple of 16), px at the matched resolution.
+
+    An integer ``config.num_disparities`` is used as it is. ``"auto"``: the calibration's ``ndisp``
+    when it states one (Middlebury), else ``d_max = f*B/min_distance_m - doffs`` (the disparity of the
+    nearest distance of interest), both rounded up to 16 and capped at ``max_auto_disparities``.
+    """
+    if config.num_disparities != "auto":
+        return int(config.num_disparities)
+    d_max = float(ndisp) if ndisp else focal_px * baseline_m / config.min_distance_m - doffs
+    return min(ceil16(d_max), int(config.max_auto_disparities))
+
+
+def speckle_window(config: StereoConfig, width: int, height: int) -> int:
+    """Speckle filter region size in pixels (``"auto"`` = 0.06 % of the image, which keeps the same
+    physical blob size at every resolution)."""
+    if config.speckle_window_size == "auto":
+        return max(1, round(SPECKLE_SHARE * width * height))
+    return int(config.speckle_window_size)
+
+
+def sgbm_params(config: StereoConfig, channels: int = 3, scale: float = 1.0, num_disparities: int | None = None,
+                image_size: tuple[int, int] | None = None) -> dict[str, Any]:
+    """Keyword arguments for ``cv2.StereoSGBM_create`` from the config (P1/P2 default to 8/32*cn*bs^2).
+
+    ``num_disparities`` overrides the config's range (an ``"auto"`` config needs it); ``image_size``
+    ``(w, h)`` of the matched images sizes an ``"auto"`` speckle window (640x360 when not given).
+    """
     bs = config.block_size
-    nd = config.num_disparities
+    nd = num_disparities if num_disparities is not None else (
+        64 if config.num_disparities == "auto" else int(config.num_disparities))
+    w, h = image_size or (640, 360)
     if scale != 1.0:
         nd = max(16, math.ceil(nd * scale / 16.0) * 16)
     return {
@@ -48,7 +89,7 @@ def sgbm_params(config: StereoConfig, channels: int = 3, scale: float = 1.0) -> 
         "disp12MaxDiff": config.disp12_max_diff,
         "preFilterCap": config.pre_filter_cap,
         "uniquenessRatio": config.uniqueness_ratio,
-        "speckleWindowSize": config.speckle_window_size,
+        "speckleWindowSize": speckle_window(config, w, h),
         "speckleRange": config.speckle_range,
     }
 
@@ -58,10 +99,12 @@ class StereoMatcher:
 
     Args:
         focal_px, baseline_m, doffs: rectified camera geometry stored on the result.
-        config: SGBM and filtering settings (defaults = seed 004).
+        config: SGBM and filtering settings.
+        ndisp: the calibration's stated disparity range (Middlebury), used by ``num_disparities = "auto"``.
     """
 
-    def __init__(self, focal_px: float, baseline_m: float, doffs: float = 0.0, config: StereoConfig | None = None):
+    def __init__(self, focal_px: float, baseline_m: float, doffs: float = 0.0, config: StereoConfig | None = None,
+                 ndisp: int | None = None):
         if not (focal_px > 0):
             raise CalibrationError(f"focal length must be positive, got {focal_px} px")
         if not (baseline_m > 0):
@@ -72,24 +115,26 @@ class StereoMatcher:
         self.config = config or StereoConfig()
         if self.config.wls and not has_ximgproc():
             raise MissingExtraError(
-                "stereo.wls needs OpenCV's contrib module (cv2.ximgproc), which is not installed: "
-                "pip install opencv-contrib-python-headless (instead of opencv-python-headless), "
-                "or use stereo.lr_check for a left-right consistency check without contrib")
-        self._matchers: dict[tuple[int, float], Any] = {}
+                "stereo.wls needs OpenCV's contrib module (cv2.ximgproc), which is missing: the core "
+                "dependency is opencv-contrib-python-headless; reinstall clearway (a plain "
+                "opencv-python-headless installed over it hides cv2.ximgproc)")
+        self.num_disparities = disparity_range(self.config, self.focal_px, self.baseline_m, self.doffs, ndisp)
+        self._matchers: dict[tuple[int, float, int, int], Any] = {}
 
     @classmethod
     def from_calibration(cls, calib: StereoCalibration, config: StereoConfig | None = None) -> StereoMatcher:
         if not calib.rectified:
             raise CalibrationError("the matcher needs the calibration of the RECTIFIED pair "
                                    "(use Rectifier(calib).rectified_calibration)")
-        return cls(calib.focal_px, calib.baseline_m, calib.doffs, config)
+        return cls(calib.focal_px, calib.baseline_m, calib.doffs, config, calib.ndisp)
 
-    def _matcher(self, channels: int, scale: float) -> Any:
+    def _matcher(self, channels: int, scale: float, width: int, height: int) -> Any:
         import cv2
 
-        key = (channels, scale)
+        key = (channels, scale, width, height)
         if key not in self._matchers:
-            m = cv2.StereoSGBM_create(**sgbm_params(self.config, channels, scale))
+            m = cv2.StereoSGBM_create(**sgbm_params(self.config, channels, scale, self.num_disparities,
+                                                    (width, height)))
             m.setMode(getattr(cv2, _MODES[self.config.mode]))
             self._matchers[key] = m
         return self._matchers[key]
@@ -113,7 +158,7 @@ class StereoMatcher:
         else:
             left_s, right_s, sx = left, right, 1.0
         channels = 1 if left_s.ndim == 2 else 3
-        matcher = self._matcher(channels, s)
+        matcher = self._matcher(channels, s, left_s.shape[1], left_s.shape[0])
         raw = matcher.compute(left_s, right_s)
         min_d = matcher.getMinDisparity()
         nd = matcher.getNumDisparities()
@@ -126,6 +171,8 @@ class StereoMatcher:
         # columns without a full search range cannot be matched reliably
         valid[:, : min_d + nd] = False
         disp[~valid] = 0.0
+        if cfg.median_filter:
+            disp = median_valid(disp, valid, cfg.median_filter)
         if sx != 1.0:
             disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST) / sx
             valid = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
@@ -160,18 +207,37 @@ class StereoMatcher:
         wls.setLambda(self.config.wls_lambda)
         wls.setSigmaColor(self.config.wls_sigma)
         filtered = wls.filter(raw, left, disparity_map_right=raw_r)
-        conf = wls.getConfidenceMap()
+        conf = wls.getConfidenceMap() / 255.0  # 0 where the left-right check failed (occlusions), up to 1
         disp = filtered.astype(np.float32) / 16.0
-        valid = (filtered > (matcher.getMinDisparity() - 1) * 16) & (conf > 0)
+        valid = (filtered > (matcher.getMinDisparity() - 1) * 16) & (conf >= max(self.config.wls_min_confidence,
+                                                                                  1e-6))
         return disp, valid
 
     def compute(self, left: np.ndarray, right: np.ndarray, allow_empty: bool = False) -> Disparity:
         """Disparity of a rectified pair; raises :class:`InputError` when no pixel could be matched."""
         disp, valid = self.raw(left, right)
-        out = Disparity(disp, valid, self.focal_px, self.baseline_m, self.doffs)
+        out = Disparity(disp, valid, self.focal_px, self.baseline_m, self.doffs, self.num_disparities)
         if not allow_empty:
             require_valid(out)
         return out
+
+
+def median_valid(disp: np.ndarray, valid: np.ndarray, ksize: int) -> np.ndarray:
+    """Median filter of the valid disparities (``ksize`` 3 or 5); invalid pixels stay 0 and are not filled."""
+    import cv2
+
+    k = 3 if ksize <= 3 else 5
+    out = cv2.medianBlur(np.where(valid, disp, 0).astype(np.float32), k)
+    return np.where(valid, out, 0.0).astype(np.float32)
+
+
+def range_saturation(disparity: Disparity, margin_px: float = 1.0) -> float:
+    """Share of valid pixels within ``margin_px`` of the top of the searched range: a scene nearer
+    than the range allows piles up there (or is lost); 0 when the range is unknown."""
+    nd = disparity.num_disparities
+    if not nd or not disparity.valid.any():
+        return 0.0
+    return float((disparity.values[disparity.valid] >= nd - 1 - margin_px).mean())
 
 
 def require_valid(disparity: Disparity) -> Disparity:

@@ -5,6 +5,10 @@ An object's distance is ``Z`` of the **median** of the valid disparities inside 
 its centre (``shrink = 0.5`` keeps the central half of width and height, as DepthAI's
 ``bbScaleFactor``), so background and occlusion at the edges do not pull it. With fewer than
 ``min_valid_px`` valid pixels the distance is unknown (``NaN``), never a guess.
+
+Its uncertainty: the disparity spread in the same box, ``sigma_d = 1.4826 * MAD`` (px; the robust
+standard deviation, at least :data:`SIGMA_D_FLOOR_PX`, SGBM's 1/16 px step), propagated to depth by
+``sigma_Z = Z^2 / (f * B) * sigma_d`` (first-order, from ``Z = f*B/d``).
 """
 
 from __future__ import annotations
@@ -101,3 +105,28 @@ def box_depth_median(depth_m: np.ndarray, xyxy: np.ndarray, shrink: float = 0.5,
         if vals.size >= min_valid_px:
             med[i] = float(np.median(vals))
     return med, count
+
+
+SIGMA_D_FLOOR_PX = 1.0 / 16.0
+
+
+def box_disparity_spread(disparity: Disparity, xyxy: np.ndarray, shrink: float = 0.5) -> np.ndarray:
+    """Per box: robust spread ``1.4826 * MAD`` of the valid disparities in the shrunken box, px
+    (at least :data:`SIGMA_D_FLOOR_PX`; ``NaN`` without valid pixels)."""
+    h, w = disparity.values.shape
+    boxes = shrink_boxes(xyxy, shrink, w, h)
+    out = np.full(len(boxes), np.nan, np.float64)
+    for i, (x1, y1, x2, y2) in enumerate(boxes):
+        vals = disparity.values[y1:y2, x1:x2][disparity.valid[y1:y2, x1:x2]]
+        if vals.size:
+            out[i] = max(1.4826 * float(np.median(np.abs(vals - np.median(vals)))), SIGMA_D_FLOOR_PX)
+    return out
+
+
+def depth_sigma(z_m: np.ndarray | float, sigma_d_px: np.ndarray | float, focal_px: float,
+                baseline_m: float) -> np.ndarray:
+    """``sigma_Z = Z^2 / (f * B) * sigma_d`` in metres (``NaN`` where ``Z`` or ``sigma_d`` is unknown)."""
+    if not (focal_px > 0 and baseline_m > 0):
+        raise InputError(f"focal_px and baseline_m must be positive, got {focal_px}, {baseline_m}")
+    z = np.asarray(z_m, np.float64)
+    return z * z / (focal_px * baseline_m) * np.asarray(sigma_d_px, np.float64)

@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 
@@ -26,11 +27,15 @@ from ..pipeline import timer
 from ..types import DepthMap, FrameResult, HazardWarning, WarningLevel
 from .calibration import StereoCalibration, load_calibration, rectified_calibration
 from .collision import CollisionMonitor
-from .disparity import StereoMatcher, require_valid
-from .distance import object_distances
+from .disparity import range_saturation, require_valid
+from .distance import box_disparity_spread, depth_sigma, object_distances
 from .dropoff import FloorMemory, GroundDrop, detect_drop
+from .learned import make_matcher
 from .obstacles import fit_ground, ground_from_geometry, obstacle_map
 from .rectify import Rectifier, check_rectified
+
+log = logging.getLogger("clearway.stereo")
+RANGE_SATURATION_SHARE = 0.01  # more than 1 % of valid pixels at the range's top = a nearer scene is clipped
 
 
 class DisparityStage:
@@ -42,39 +47,52 @@ class DisparityStage:
         self.calibration: StereoCalibration | None = None
         self.rectifier: Rectifier | None = None
         if sc.calibration:
-            self.calibration = load_calibration(sc.calibration)
-            if not sc.rectified and not self.calibration.rectified:
-                self.rectifier = Rectifier(self.calibration)
+            self.calibration = load_calibration(sc.calibration, min_baseline_m=sc.min_baseline_m,
+                                                max_baseline_m=sc.max_baseline_m)
         elif not (sc.focal_px and sc.baseline_m):
             raise CalibrationError("stereo needs the camera geometry: set stereo.calibration to a calibration file "
                                    "(run 'clearway calibrate'), or stereo.focal_px and stereo.baseline_m for a "
                                    "rectified pair")
-        if not sc.rectified and self.rectifier is None and (self.calibration is None or
-                                                            not self.calibration.rectified):
+        if not sc.rectified and (self.calibration is None or self.calibration.rectified):
             raise CalibrationError("stereo.rectified is false but no calibration with distortion/rotation is "
                                    "given to rectify with (stereo.calibration)")
-        self._matcher: StereoMatcher | None = None
+        self._matcher = None
+        self._size: tuple[int, int] | None = None
         self._checked = not sc.check_rectified
+        self._range_warned = False
 
-    def _geometry(self, width: int, height: int) -> StereoCalibration:
+    def geometry(self, width: int, height: int, native: tuple[int, int] | None = None) -> StereoCalibration:
+        """The calibration for ``width x height`` frames captured at ``native`` (``None`` = not resized):
+        a file without an image size takes the captured size, then every calibration is rescaled to
+        the processed size (:meth:`StereoCalibration.rescaled`)."""
         sc = self.config.stereo
+        native = tuple(native) if native else (width, height)
         if self.calibration is None:
-            return rectified_calibration(float(sc.focal_px), float(sc.baseline_m), (width, height),
-                                         source="stereo.focal_px/baseline_m")
-        cal = self.rectifier.rectified_calibration if self.rectifier is not None else self.calibration
-        cw, ch = cal.image_size
-        if cal.size_known and (cw, ch) != (width, height):
-            sx, sy = width / cw, height / ch
-            if abs(sx - sy) > 0.01 * sx or self.rectifier is not None:
-                cal.check_frame(width, height)  # raises: aspect changed, or maps need the calibrated size
-            cal = cal.scaled(sx, sy)
-        return cal
+            cal = rectified_calibration(float(sc.focal_px), float(sc.baseline_m), native,
+                                        source="stereo.focal_px/baseline_m")
+        else:
+            cal = self.calibration
+            if not cal.size_known:
+                cal = cal.with_image_size(*native)
+        return cal.rescaled(width, height)
+
+    def _setup(self, frame) -> None:
+        w, h = frame.width, frame.height
+        cal = self.geometry(w, h, frame.native_size)
+        self.rectifier = None
+        if not self.config.stereo.rectified and not cal.rectified:
+            self.rectifier = Rectifier(cal)
+            cal = self.rectifier.rectified_calibration
+        self._matcher = make_matcher(cal.focal_px, cal.baseline_m, cal.doffs, self.config.stereo, cal.ndisp)
+        self._size = (w, h)
 
     def __call__(self, result: FrameResult) -> None:
         frame = result.frame
         if frame.right is None:
             raise InputError("the stereo stage needs a right image: set source.stereo_layout to 'pair' or "
                              "'side_by_side'")
+        if self._matcher is None or self._size != (frame.width, frame.height):
+            self._setup(frame)
         left, right = frame.image, frame.right
         if self.rectifier is not None:
             with timer(result, "stereo.rectify"):
@@ -83,13 +101,26 @@ class DisparityStage:
             with timer(result, "stereo.check"):
                 check_rectified(left, right, self.config.stereo.max_row_offset_px)
             self._checked = True
-        if self._matcher is None:
-            cal = self._geometry(left.shape[1], left.shape[0])
-            self._matcher = StereoMatcher(cal.focal_px, cal.baseline_m, cal.doffs, self.config.stereo)
-        with timer(result, "stereo.sgbm"):
+        key = "stereo.sgbm" if self.config.stereo.method == "sgbm" else f"stereo.{self.config.stereo.method}"
+        with timer(result, key):
             disp = self._matcher.compute(left, right, allow_empty=True)
         result.disparity = disp
+        self._check_range(result, disp)
         require_valid(disp)
+
+    def _check_range(self, result: FrameResult, disp) -> None:
+        """Warn (once in the log, every frame in ``extras``) when the scene reaches the top of the range."""
+        share = range_saturation(disp)
+        if share <= RANGE_SATURATION_SHARE:
+            return
+        nd = disp.num_disparities
+        near = disp.focal_px * disp.baseline_m / max(nd + disp.doffs, 1e-6)
+        msg = (f"{100 * share:.1f} % of the valid disparities are at the top of the {nd}-disparity range: the "
+               f"scene is nearer than {near:.2f} m; raise stereo.num_disparities or lower stereo.min_distance_m")
+        result.extras["stereo_range_warning"] = msg
+        if not self._range_warned:
+            log.warning(msg)
+            self._range_warned = True
 
     def reset(self) -> None:
         self._checked = not self.config.stereo.check_rectified
@@ -112,11 +143,15 @@ class DistanceStage:
         if dets is not None and len(dets):
             with timer(result, "stereo_distance.objects"):
                 dist, med, count = object_distances(dets, disp, sc.box_shrink, sc.min_valid_px, return_stats=True)
+                sigma_d = box_disparity_spread(disp, dets.xyxy, sc.box_shrink)
             dets.distance_m = dist
             dets.data["disparity_px"] = med.astype(np.float32)
             dets.data["valid_px"] = count
+            dets.data["distance_sigma_m"] = depth_sigma(dist, sigma_d, disp.focal_px, disp.baseline_m).astype(
+                np.float32)
         if result.depth is None:
-            nearness = np.clip(np.where(disp.valid, disp.values, 0.0) / float(sc.num_disparities), 0.0, 1.0)
+            nd = float(disp.num_disparities or (sc.num_disparities if sc.num_disparities != "auto" else 64))
+            nearness = np.clip(np.where(disp.valid, disp.values, 0.0) / nd, 0.0, 1.0)
             result.depth = DepthMap(nearness=nearness, metric_m=disp.depth_m(), source="stereo")
         need_map = sc.obstacles and result.obstacle_map is None
         ground = None
