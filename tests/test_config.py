@@ -7,7 +7,7 @@ from clearway.errors import ConfigError
 def test_defaults_valid():
     c = Config()
     assert (c.grid.rows, c.grid.cols, c.grid.smoothing_n) == (6, 8, 5)
-    assert c.stereo.block_size == 5 and c.stereo.uniqueness_ratio == 10
+    assert c.stereo.block_size == 5 and c.stereo.uniqueness_ratio == 15 and c.stereo.method == "sgbm"
 
 
 @pytest.mark.parametrize("name", PRESETS)

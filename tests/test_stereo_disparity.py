@@ -22,7 +22,7 @@ def test_defaults():
     assert (p["blockSize"], p["P1"], p["P2"]) == (5, 8 * 3 * 5**2, 32 * 3 * 5**2)
     assert sgbm_params(StereoConfig(), channels=1)["P1"] == 8 * 5**2  # grey input: P1/P2 per channel count
     # speckle window 0.06 % of the image (138 px at 640x360), range 2 px
-    assert (p["uniquenessRatio"], p["speckleWindowSize"], p["speckleRange"]) == (10, 138, 2)
+    assert (p["uniquenessRatio"], p["speckleWindowSize"], p["speckleRange"]) == (15, 138, 2)
     assert sgbm_params(StereoConfig(), image_size=(1280, 720))["speckleWindowSize"] == 553
     c = StereoConfig()
     assert (c.mode, c.grayscale, c.lr_check, c.num_disparities) == ("3way", True, True, "auto")
@@ -36,7 +36,10 @@ def test_constant_shift_recovered(mode):
     left, right = shifted_pair(d_true)
     disp = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, mode=mode))
     assert disp.coverage > 0.6
-    assert not disp.valid[:, :32].any()  # no full search range there
+    assert not disp.valid[:, :12].any()  # x - d < 0: the match would lie outside the right image
+    assert disp.valid[:, 14:32].mean() > 0.8  # the left strip is matched (pad_left), not given up
+    unpadded = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, mode=mode, pad_left=False))
+    assert not unpadded.valid[:, :32].any()  # without padding: no full search range there
     m = disparity_metrics(disp.values, d_true, disp.valid)
     assert m["epe"] < 0.3 and m["bad1"] < 0.02
     z = disp.depth_m()

@@ -1,7 +1,7 @@
 """One validated configuration for the whole pipeline.
 
 A config is built from, in increasing priority: the defaults below, a preset
-(``desktop``, ``pi``, ``mcu``, ``glasses``, ``vehicle``; TOML files shipped in
+(``desktop``, ``pi``, ``mcu``, ``glasses``, ``vehicle``, ``vehicle-quality``; TOML files shipped in
 ``clearway/presets``), a user TOML or YAML file, and ``section.key=value``
 overrides (the CLI's ``--set``). Unknown keys and wrong types raise
 :class:`~clearway.errors.ConfigError` naming the key, e.g. ``grid.rows``.
@@ -24,7 +24,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-PRESETS = ("desktop", "pi", "mcu", "glasses", "vehicle")
+PRESETS = ("desktop", "pi", "mcu", "glasses", "vehicle", "vehicle-quality")
 
 
 class _Section(BaseModel):
@@ -131,7 +131,8 @@ class StereoConfig(_Section):
     block_size: int = Field(5, ge=1)
     p1: int | None = Field(None, description="default 8*channels*block_size^2")
     p2: int | None = Field(None, description="default 32*channels*block_size^2")
-    uniqueness_ratio: int = Field(10, ge=0)
+    uniqueness_ratio: int = Field(15, ge=0, description="best cost must beat the second best by this %% (15: the 'fewer wrong depths' end "
+                                  "of OpenCV's usual 5-15)")
     speckle_window_size: int | Literal["auto"] = Field(
         "auto", description="speckle filter: regions smaller than this are removed (px); auto = 0.06 % of the image")
     speckle_range: int = Field(2, ge=0, description="max disparity step inside a speckle region, px")
@@ -139,8 +140,12 @@ class StereoConfig(_Section):
     pre_filter_cap: int = 63
     grayscale: bool = Field(True, description="match on grey images (P1/P2 defaults then use 1 channel)")
     downscale: float = Field(1.0, gt=0, le=1, description="match at this scale, rescale the disparity")
+    pad_left: bool = Field(True, description="pad the pair on the left by the range so the left strip is matched "
+                           "too (else its first num_disparities columns are invalid)")
     lr_check: bool = Field(True, description="left-right consistency check (second SGBM pass, mirrored)")
     lr_max_diff: float = Field(1.0, gt=0, description="max |d_left - d_right| in px for the left-right check")
+    lr_scale: float = Field(0.5, gt=0, le=1, description="the right-view pass of the left-right check runs at this "
+                            "scale (0.5: about 1/8 of a full pass; tolerance at least 1/scale px)")
     wls: bool = Field(False, description="WLS filtering (cv2.ximgproc) with its confidence map")
     wls_lambda: float = Field(8000.0, gt=0)
     wls_sigma: float = Field(1.5, gt=0)

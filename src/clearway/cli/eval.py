@@ -67,7 +67,10 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
               help="detection: confidence threshold for precision / recall / F1")
 @click.option("--num-disparities", "num_disparities", default=None, metavar="N|auto",
               help="stereo: SGBM disparity range (a multiple of 16, or 'auto' = the dataset's range: Middlebury "
-                   "ndisp, else the GT maximum, rounded up to 16); default: the config's stereo.num_disparities")
+                   "ndisp, else the GT maximum, rounded up to 16); default: the config's stereo.num_disparities "
+                   "(auto: the calibration's ndisp or f*B/stereo.min_distance_m)")
+@click.option("--baseline", is_flag=True,
+              help="stereo: also score the plain OpenCV SGBM reference (3-way, grey, issue #18) in the same run")
 @click.option("--format", "fmt", type=click.Choice(["auto", "yolo", "coco", "kitti"]), default="auto",
               show_default=True, help="detection: label format (auto prefers a folder's YOLO labels over COCO JSON)")
 @click.option("--scaling", type=click.Choice(["median", "none"]), default="median", show_default=True,
@@ -81,7 +84,8 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
-def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered, limit,
+def command(kind, data, model, predictions, source, conf, baseline, fmt, num_disparities, scaling,
+            include_unregistered, limit,
             report_dir, json_out, progress,
             config_path, preset, overrides) -> None:
     """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
@@ -111,7 +115,7 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
                 raise InputError(f"--num-disparities must be 'auto' or a multiple of 16, got {nd!r}")
             nd = int(nd)
         evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
-                                     num_disparities=nd)]
+                                     num_disparities=nd, baseline=baseline)]
     else:
         evals = runners.eval_scene(data, config, progress)
     for r in evals:

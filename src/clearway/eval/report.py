@@ -195,12 +195,19 @@ def section(result: EvalResult) -> str:
             lines.append(_md(["class", "AP@0.5", "AP@0.5:0.95"],
                              [[k, _fmt(v["ap50"]), _fmt(v["ap50_95"])] for k, v in m["per_class"].items()]))
     elif result.kind == "stereo":
-        bads = [k for k in m if k.startswith("bad")]
+        bads = [k for k in m if k.startswith("bad") and not k.endswith("_all")]
+        all2 = ["bad2_all"] if "bad2_all" in m else []
+        base = [k for k in ("baseline_bad2", "baseline_bad2_all", "baseline_coverage") if k in m]
         nd = ["ndisp"] if any("num_disparities" in i for i in result.items) else []
-        lines.append(_md(["pair", *nd, "EPE (px)", *bads, "coverage", "dist. MAE (m)", "dist. RMSE (m)"],
-                         [[i["name"], *[i.get("num_disparities", "-") for _ in nd], _fmt(i.get("epe")),
-                           *[_fmt(i.get(b), True) for b in bads], _fmt(i.get("coverage"), True),
-                           _fmt(i.get("distance_mae_m")), _fmt(i.get("distance_rmse_m"))] for i in result.items]))
+        names = {"bad2_all": "bad2 (holes bad)", "baseline_bad2": "baseline bad2",
+                 "baseline_bad2_all": "baseline bad2 (holes bad)", "baseline_coverage": "baseline coverage"}
+        header = ["pair", *nd, "EPE (px)", *bads, *[names[k] for k in all2], "coverage", *[names[k] for k in base],
+                  "dist. MAE (m)", "dist. RMSE (m)"]
+        rows = [[i["name"], *[i.get("num_disparities", "-") for _ in nd], _fmt(i.get("epe")),
+                 *[_fmt(i.get(b), True) for b in bads], *[_fmt(i.get(k), True) for k in all2],
+                 _fmt(i.get("coverage"), True), *[_fmt(i.get(k), True) for k in base],
+                 _fmt(i.get("distance_mae_m")), _fmt(i.get("distance_rmse_m"))] for i in result.items]
+        lines.append(_md(header, rows))
         if m.get("distance_by_range"):
             lines.append("")
             lines.append(_md(["range (m)", "pixels", "MAE (m)", "RMSE (m)", "median abs. error (m)"],

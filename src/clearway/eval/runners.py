@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import math
+import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +28,8 @@ from ..metrics import grid as grid_metrics
 from ..metrics import navigation as nav_metrics
 from ..types import FrameResult
 from . import labels as L
+
+log = logging.getLogger("clearway.eval")
 
 KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene")
 
@@ -442,47 +446,74 @@ def _ceil16(x: float) -> int:
     return int(16 * math.ceil(max(x, 16.0) / 16))
 
 
+def _dataset_range(sample: L.StereoSample, gt: np.ndarray) -> int:
+    geo = sample.geometry
+    return _ceil16(geo.ndisp if geo is not None and geo.ndisp else float(np.nanmax(gt)))
+
+
 def _disparity_fn(fn: Callable[..., Any] | None, params: Any, num_disparities: int | str | None
                   ) -> Callable[..., Any]:
-    """``fn(left, right, sample, gt) -> Disparity``: the given function, or ``clearway.stereo.StereoMatcher``
-    with the ``[stereo]`` section ``params`` and the pair's geometry (``num_disparities``: a number,
-    ``"auto"`` = the dataset's range (Middlebury ``ndisp``, else the GT maximum) rounded up to 16, or
-    None = the config's)."""
+    """``fn(left, right, sample, gt) -> Disparity``: the given function, or the configured matcher
+    (``clearway.stereo.learned.make_matcher``: SGBM or a learned backend) with the ``[stereo]`` section
+    ``params`` and the pair's geometry. ``num_disparities``: a number, ``"auto"`` = the dataset's range
+    (Middlebury ``ndisp``, else the GT maximum) rounded up to 16, or None = the config's (its ``"auto"``
+    = the calibration's ``ndisp`` or ``f*B/min_distance_m``; 64 for a pair without calibration)."""
     if fn is not None:
         return lambda left, right, sample, gt: fn(left, right, params)
     from ..config import StereoConfig
-    from ..stereo import StereoMatcher
+    from ..stereo.learned import make_matcher
 
     base = params if params is not None else StereoConfig()
+    matchers: dict[tuple, Any] = {}
 
-    def sgbm(left: np.ndarray, right: np.ndarray, sample: L.StereoSample, gt: np.ndarray) -> Any:
+    def matcher(left: np.ndarray, right: np.ndarray, sample: L.StereoSample, gt: np.ndarray) -> Any:
         cfg = base
+        geo = sample.geometry
         if num_disparities == "auto":
-            geo = sample.geometry
-            nd = geo.ndisp if geo is not None and geo.ndisp else float(np.nanmax(gt))
-            cfg = base.model_copy(update={"num_disparities": _ceil16(nd)})
+            cfg = base.model_copy(update={"num_disparities": _dataset_range(sample, gt)})
         elif num_disparities is not None:
             cfg = base.model_copy(update={"num_disparities": int(num_disparities)})
-        geo = sample.geometry
+        elif geo is None and cfg.num_disparities == "auto":
+            cfg = base.model_copy(update={"num_disparities": 64})  # no f*B to size the range with
         f, b, doffs = (1.0, 1.0, 0.0) if geo is None else (geo.focal_px, geo.baseline_m, geo.doffs)
-        return StereoMatcher(f, b, doffs, cfg).compute(left, right, allow_empty=True)
+        key = (cfg.num_disparities, f, b, doffs, geo.ndisp if geo is not None else None)
+        if key not in matchers:  # one session per geometry (a learned model loads once)
+            matchers[key] = make_matcher(f, b, doffs, cfg, geo.ndisp if geo is not None else None)
+        return matchers[key].compute(left, right, allow_empty=True)
 
-    return sgbm
+    return matcher
+
+
+def _scores(disp_values: np.ndarray, disp_valid: np.ndarray, gt: np.ndarray, has_gt: np.ndarray,
+            thresholds: Sequence[float]) -> dict[str, Any]:
+    from ..metrics.stereo import disparity_metrics
+
+    try:
+        dm = disparity_metrics(disp_values, gt, disp_valid, has_gt, thresholds)
+    except InputError as exc:
+        return {"coverage": 0.0, "epe": None, "note": str(exc)}
+    out = {"coverage": dm["coverage"], "epe": dm["epe"], **{f"bad{n:g}": dm[f"bad{n:g}"] for n in thresholds}}
+    out.update({f"bad{n:g}_all": dm[f"bad{n:g}_all"] for n in thresholds})
+    return out
 
 
 def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[..., Any] | None = None,
                 bad_thresholds: Sequence[float] = (1.0, 2.0, 3.0), limit: int | None = None,
                 progress: bool = True, nonoccluded: bool = True, detector: Any = None,
-                shrink: float = 0.5, num_disparities: int | str | None = None) -> EvalResult:
+                shrink: float = 0.5, num_disparities: int | str | None = None, baseline: bool = False) -> EvalResult:
     """EPE, bad-N and coverage (``clearway.metrics.stereo.disparity_metrics``) of a disparity method
     against GT, metric distance MAE/RMSE by range, and with a ``detector`` per-object distances.
 
-    ``disparity_fn(left, right, params) -> Disparity`` replaces the default
-    ``clearway.stereo.StereoMatcher`` (``params`` = the ``[stereo]`` config section). Errors are over
-    pixels with GT *and* a valid prediction; coverage is the share of GT pixels with a valid
-    prediction. Middlebury's non-occluded mask is applied when ``nonoccluded``.
+    ``disparity_fn(left, right, params) -> Disparity`` replaces the configured matcher (``params`` =
+    the ``[stereo]`` config section: SGBM or a learned backend). ``bad{N}`` is over pixels with GT
+    *and* a valid prediction (holes are not errors, they are reported as coverage, the share of GT
+    pixels with a valid prediction); ``bad{N}_all`` counts holes as bad. Middlebury's non-occluded mask
+    is applied when ``nonoccluded``. With ``baseline`` the plain OpenCV SGBM reference
+    (``clearway.stereo.disparity.plain_sgbm``, same disparity range) is scored on the same pairs in
+    the same run (``baseline_*`` keys). A pair whose GT exceeds the searched range gets a
+    ``range_warning``.
     """
-    from ..metrics.stereo import disparity_metrics
+    from ..stereo.disparity import plain_sgbm
     from ..stereo.distance import depth_from_disparity
 
     fn = _disparity_fn(disparity_fn, params, num_disparities)
@@ -491,22 +522,36 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
     if limit:
         samples = samples[:limit]
     items, all_pred_m, all_gt_m, objects = [], [], [], []
+    warnings_: list[str] = []
     for s in _progress(samples, "stereo", len(samples), progress):
         left, right = L.read_image(s.left), L.read_image(s.right)
         gt = s.gt()
+        t0 = time.perf_counter()
         disp = fn(left, right, s, gt)
+        elapsed = time.perf_counter() - t0
         if disp.values.shape != gt.shape:
             raise InputError(f"{s.name}: disparity {disp.values.shape} differs from GT {gt.shape}")
         has_gt = np.isfinite(gt) & (gt > 0)
         mask = s.gt_mask() if nonoccluded else None
         if mask is not None:
             has_gt &= mask
-        row: dict[str, Any] = {"name": s.name, "gt_pixels": int(has_gt.sum())}
-        try:
-            dm = disparity_metrics(disp.values, gt, disp.valid, has_gt, bad_thresholds)
-            row.update(coverage=dm["coverage"], epe=dm["epe"], **{f"bad{n:g}": dm[f"bad{n:g}"] for n in bad_thresholds})
-        except InputError as exc:
-            row.update(coverage=0.0, epe=None, note=str(exc))
+        row: dict[str, Any] = {"name": s.name, "gt_pixels": int(has_gt.sum()), "time_s": elapsed}
+        row.update(_scores(disp.values, disp.valid, gt, has_gt, bad_thresholds))
+        nd = disp.num_disparities
+        if nd is not None:
+            row["num_disparities"] = int(nd)
+            gt_max = float(np.max(gt[has_gt])) if has_gt.any() else 0.0
+            if gt_max > nd:
+                msg = (f"{s.name}: ground truth reaches {gt_max:.1f} px but only {nd} disparities were searched "
+                       f"(raise stereo.num_disparities or lower stereo.min_distance_m)")
+                row["range_warning"] = msg
+                warnings_.append(msg)
+                log.warning(msg)
+        if baseline:
+            t0 = time.perf_counter()
+            ref_d, ref_v = plain_sgbm(left, right, int(nd or _dataset_range(s, gt)))
+            row["baseline_time_s"] = time.perf_counter() - t0
+            row.update({f"baseline_{k}": v for k, v in _scores(ref_d, ref_v, gt, has_gt, bad_thresholds).items()})
         both = has_gt & disp.valid
         if s.geometry is not None and both.any():
             geo = s.geometry
@@ -527,13 +572,14 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
             row["objects"] = len(objs)
         if s.note and "note" not in row:
             row["note"] = s.note
-        if num_disparities is not None and disparity_fn is None:
-            row["num_disparities"] = (_ceil16(s.geometry.ndisp if s.geometry is not None and s.geometry.ndisp
-                                              else float(np.nanmax(gt))) if num_disparities == "auto"
-                                      else int(num_disparities))
         items.append(row)
     metrics: dict[str, Any] = {"pairs": len(items)}
-    for k in ("epe", "coverage", *[f"bad{n:g}" for n in bad_thresholds], "distance_mae_m", "distance_rmse_m"):
+    keys = ["epe", "coverage", *[f"bad{n:g}" for n in bad_thresholds], *[f"bad{n:g}_all" for n in bad_thresholds],
+            "distance_mae_m", "distance_rmse_m", "time_s"]
+    if baseline:
+        keys += [f"baseline_{k}" for k in ("epe", "coverage", *[f"bad{n:g}" for n in bad_thresholds],
+                                           *[f"bad{n:g}_all" for n in bad_thresholds], "time_s")]
+    for k in keys:
         vals = [r[k] for r in items if r.get(k) is not None]
         metrics[k] = float(np.mean(vals)) if vals else None
     ranges = range_errors(np.concatenate(all_pred_m), np.concatenate(all_gt_m)) if all_pred_m else []
@@ -543,12 +589,17 @@ def eval_stereo(data: str | Path, params: Any = None, disparity_fn: Callable[...
         metrics["object_distance_by_range"] = (range_errors(np.array([o["pred_m"] for o in objects]),
                                                             np.array([o["gt_m"] for o in objects]), OBJECT_EDGES_M)
                                                if objects else [])
-    notes = ["clearway.metrics.stereo: EPE / bad-N over pixels with GT and a valid prediction; "
-             "coverage = valid share of GT pixels",
+    notes = ["clearway.metrics.stereo: EPE / bad-N over pixels with GT and a valid prediction (holes excluded, "
+             "reported as coverage = valid share of GT pixels); 'bad-2 all' counts holes as bad",
              "means over pairs; distance by range pools the pixels of every pair with a calibration"]
     if disparity_fn is None:
-        notes.append("disparity: clearway.stereo.StereoMatcher, num_disparities "
-                     f"{num_disparities if num_disparities is not None else getattr(params, 'num_disparities', 64)}")
+        method = getattr(params, "method", "sgbm") if params is not None else "sgbm"
+        ndesc = num_disparities if num_disparities is not None else getattr(params, "num_disparities", "auto")
+        notes.append(f"disparity: stereo.method = {method}, num_disparities {ndesc}")
+    if baseline:
+        notes.append("baseline: plain cv2.StereoSGBM (MODE_SGBM_3WAY, grey, blockSize 5, P1 = 8*25, P2 = 32*25, "
+                     "uniquenessRatio 10, speckleWindowSize 100, speckleRange 2), same disparity range, same run")
+    notes += warnings_
     return EvalResult("stereo", str(data), metrics, items, {"ranges": ranges, "objects": objects}, notes)
 
 

@@ -159,17 +159,26 @@ class StereoMatcher:
             left_s, right_s, sx = left, right, 1.0
         channels = 1 if left_s.ndim == 2 else 3
         matcher = self._matcher(channels, s, left_s.shape[1], left_s.shape[0])
-        raw = matcher.compute(left_s, right_s)
         min_d = matcher.getMinDisparity()
         nd = matcher.getNumDisparities()
+        pad = max(0, min_d + nd) if cfg.pad_left else 0
+        lp, rp = left_s, right_s
+        if pad:  # black margin: SGBM searches the full range from the first real column on
+            lp, rp = (cv2.copyMakeBorder(im, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for im in (lp, rp))
+        raw = matcher.compute(lp, rp)
         valid = raw > (min_d - 1) * 16
         disp = raw.astype(np.float32) / 16.0
         if cfg.wls:
-            disp, valid = self._wls(matcher, left_s, right_s, raw)
-        elif cfg.lr_check:
-            valid &= self._lr_consistent(matcher, left_s, right_s, disp, cfg.lr_max_diff * sx)
-        # columns without a full search range cannot be matched reliably
-        valid[:, : min_d + nd] = False
+            disp, valid = self._wls(matcher, lp, rp, raw)
+        if pad:
+            disp, valid = disp[:, pad:].copy(), valid[:, pad:].copy()
+            # a match must land inside the right image (the margin is no scene)
+            valid &= np.arange(disp.shape[1], dtype=np.float32)[None, :] - disp >= 0
+        else:
+            # columns without a full search range cannot be matched reliably
+            valid[:, : min_d + nd] = False
+        if cfg.lr_check and not cfg.wls:
+            valid &= self._lr_consistent(left_s, right_s, disp, cfg.lr_max_diff * sx, cfg.lr_scale)
         disp[~valid] = 0.0
         if cfg.median_filter:
             disp = median_valid(disp, valid, cfg.median_filter)
@@ -178,23 +187,36 @@ class StereoMatcher:
             valid = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
         return disp, valid
 
-    @staticmethod
-    def _lr_consistent(matcher: Any, left: np.ndarray, right: np.ndarray, disp: np.ndarray,
-                       max_diff: float) -> np.ndarray:
-        """Left-right check without contrib: the right disparity from SGBM on the mirrored pair."""
+    def _lr_consistent(self, left: np.ndarray, right: np.ndarray, disp: np.ndarray, max_diff: float,
+                       scale: float) -> np.ndarray:
+        """Left-right check: the right-view disparity from SGBM on the mirrored pair, matched at
+        ``scale`` of the left pass (``stereo.lr_scale``; 0.5 costs about 1/8 of a full pass and still
+        exposes occlusions and mismatches, which are off by several pixels). A left disparity is kept
+        when the right disparity at ``x - d`` agrees within ``max_diff`` px (at least ``1/scale``, the
+        coarse pass's resolution). The images are padded on the right so every column is checked."""
         import cv2
 
-        raw_r = matcher.compute(cv2.flip(right, 1), cv2.flip(left, 1))
-        disp_r = cv2.flip(raw_r, 1).astype(np.float32) / 16.0
-        w = disp.shape[1]
+        h, w = disp.shape
+        channels = 1 if left.ndim == 2 else 3
+        if scale != 1.0:
+            size = (max(16, round(w * scale)), max(8, round(h * scale)))
+            left, right = (cv2.resize(im, size, interpolation=cv2.INTER_AREA) for im in (left, right))
+        sx = left.shape[1] / w
+        m = self._matcher(channels, float(self.config.downscale) * scale, left.shape[1], left.shape[0])
+        pad = max(0, m.getMinDisparity() + m.getNumDisparities())
+        fl, fr = (cv2.copyMakeBorder(cv2.flip(im, 1), 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
+                  for im in (left, right))
+        raw_r = m.compute(fr, fl)[:, pad:]
+        ok_r = cv2.flip((raw_r > (m.getMinDisparity() - 1) * 16).astype(np.uint8), 1)
+        disp_r = cv2.flip(raw_r, 1).astype(np.float32) / 16.0 / sx
+        if sx != 1.0:
+            disp_r = cv2.resize(disp_r, (w, h), interpolation=cv2.INTER_NEAREST)
+            ok_r = cv2.resize(ok_r, (w, h), interpolation=cv2.INTER_NEAREST)
         xs = np.arange(w, dtype=np.float32)[None, :] - disp
         xr = np.clip(np.round(xs).astype(np.int64), 0, w - 1)
         dr = np.take_along_axis(disp_r, xr, axis=1)
-        min_d = matcher.getMinDisparity()
-        agree = (np.abs(disp - dr) <= max_diff) & (dr > min_d - 1)
-        # the mirrored pass has no search range in the right image's last columns: unverifiable, kept
-        unverifiable = xr >= w - (min_d + matcher.getNumDisparities())
-        return (xs >= 0) & (agree | unverifiable)
+        okr = np.take_along_axis(ok_r, xr, axis=1).astype(bool)
+        return (xs >= 0) & okr & (np.abs(disp - dr) <= max(max_diff, 1.0 / sx))
 
     def _wls(self, matcher: Any, left: np.ndarray, right: np.ndarray, raw: np.ndarray) -> tuple[np.ndarray,
                                                                                               np.ndarray]:
@@ -220,6 +242,21 @@ class StereoMatcher:
         if not allow_empty:
             require_valid(out)
         return out
+
+
+def plain_sgbm(left: np.ndarray, right: np.ndarray, num_disparities: int, block_size: int = 5
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The plain OpenCV reference of issue #18: ``cv2.StereoSGBM`` MODE_SGBM_3WAY on grey images,
+    ``P1 = 8*bs^2``, ``P2 = 32*bs^2``, ``uniquenessRatio 10``, ``speckleWindowSize 100``,
+    ``speckleRange 2``, OpenCV defaults otherwise. Returns ``(disparity_px, valid)`` (valid = matched)."""
+    import cv2
+
+    grey = [cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) if im.ndim == 3 else im for im in (left, right)]
+    bs = int(block_size)
+    m = cv2.StereoSGBM_create(0, int(num_disparities), bs, P1=8 * bs * bs, P2=32 * bs * bs, uniquenessRatio=10,
+                              speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    raw = m.compute(grey[0], grey[1])
+    return raw.astype(np.float32) / 16.0, raw >= 0
 
 
 def median_valid(disp: np.ndarray, valid: np.ndarray, ksize: int) -> np.ndarray:
