@@ -131,8 +131,8 @@ class StereoConfig(_Section):
     block_size: int = Field(5, ge=1)
     p1: int | None = Field(None, description="default 8*channels*block_size^2")
     p2: int | None = Field(None, description="default 32*channels*block_size^2")
-    uniqueness_ratio: int = Field(15, ge=0, description="best cost must beat the second best by this %% (15: the 'fewer wrong depths' end "
-                                  "of OpenCV's usual 5-15)")
+    uniqueness_ratio: int = Field(15, ge=0, description="best cost must beat the second best by this %% "
+                                  "(15: the 'fewer wrong depths' end of OpenCV's usual 5-15)")
     speckle_window_size: int | Literal["auto"] = Field(
         "auto", description="speckle filter: regions smaller than this are removed (px); auto = 0.06 % of the image")
     speckle_range: int = Field(2, ge=0, description="max disparity step inside a speckle region, px")
