@@ -131,7 +131,7 @@ class StereoConfig(_Section):
     block_size: int = Field(5, ge=1)
     p1: int | None = Field(None, description="default 8*channels*block_size^2")
     p2: int | None = Field(None, description="default 32*channels*block_size^2")
-    uniqueness_ratio: int = Field(15, ge=0, description="best cost must beat the second best by this %% "
+    uniqueness_ratio: int = Field(15, ge=0, description="best cost must beat the second best by this % "
                                   "(15: the 'fewer wrong depths' end of OpenCV's usual 5-15)")
     speckle_window_size: int | Literal["auto"] = Field(
         "auto", description="speckle filter: regions smaller than this are removed (px); auto = 0.06 % of the image")
@@ -146,6 +146,8 @@ class StereoConfig(_Section):
     lr_max_diff: float = Field(1.0, gt=0, description="max |d_left - d_right| in px for the left-right check")
     lr_scale: float = Field(0.5, gt=0, le=1, description="the right-view pass of the left-right check runs at this "
                             "scale (0.5: about 1/8 of a full pass; tolerance at least 1/scale px)")
+    range_check_every: int = Field(30, ge=0, description="every n-th frame (and the first) a coarse pass with twice "
+                                   "the range checks that the scene is not nearer than the range (0 = never)")
     wls: bool = Field(False, description="WLS filtering (cv2.ximgproc) with its confidence map")
     wls_lambda: float = Field(8000.0, gt=0)
     wls_sigma: float = Field(1.5, gt=0)

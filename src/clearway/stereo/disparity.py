@@ -259,6 +259,29 @@ def plain_sgbm(left: np.ndarray, right: np.ndarray, num_disparities: int, block_
     return raw.astype(np.float32) / 16.0, raw >= 0
 
 
+def range_probe(left: np.ndarray, right: np.ndarray, num_disparities: int, scale: float = 0.5) -> float:
+    """Share of matched pixels whose disparity exceeds ``num_disparities``, from a coarse SGBM pass at
+    ``scale`` with twice the range (about 1/4 of a full pass). A scene nearer than the range is
+    either lost or matched wrongly inside it; this finds it. Grey or BGR, rectified."""
+    import cv2
+
+    grey = [cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) if im.ndim == 3 else im for im in (left, right)]
+    h, w = grey[0].shape
+    size = (max(32, round(w * scale)), max(16, round(h * scale)))
+    sx = size[0] / w
+    small = [cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in grey]
+    nd = ceil16(2 * num_disparities * sx)
+    pad = nd
+    small = [cv2.copyMakeBorder(g, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for g in small]
+    m = cv2.StereoSGBM_create(0, nd, 5, P1=200, P2=800, uniquenessRatio=15, speckleWindowSize=50, speckleRange=2,
+                              mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    raw = m.compute(small[0], small[1])[:, pad:]
+    ok = raw >= 0
+    if not ok.any():
+        return 0.0
+    return float((raw[ok] / 16.0 / sx > num_disparities).mean())
+
+
 def median_valid(disp: np.ndarray, valid: np.ndarray, ksize: int) -> np.ndarray:
     """Median filter of the valid disparities (``ksize`` 3 or 5); invalid pixels stay 0 and are not filled."""
     import cv2

@@ -27,7 +27,7 @@ from ..pipeline import timer
 from ..types import DepthMap, FrameResult, HazardWarning, WarningLevel
 from .calibration import StereoCalibration, load_calibration, rectified_calibration
 from .collision import CollisionMonitor
-from .disparity import range_saturation, require_valid
+from .disparity import range_probe, range_saturation, require_valid
 from .distance import box_disparity_spread, depth_sigma, object_distances
 from .dropoff import FloorMemory, GroundDrop, detect_drop
 from .learned import make_matcher
@@ -35,7 +35,7 @@ from .obstacles import fit_ground, ground_from_geometry, obstacle_map
 from .rectify import Rectifier, check_rectified
 
 log = logging.getLogger("clearway.stereo")
-RANGE_SATURATION_SHARE = 0.01  # more than 1 % of valid pixels at the range's top = a nearer scene is clipped
+RANGE_SATURATION_SHARE = 0.01  # more than 1 % of the matches at or beyond the range's top: a nearer scene
 
 
 class DisparityStage:
@@ -60,6 +60,7 @@ class DisparityStage:
         self._size: tuple[int, int] | None = None
         self._checked = not sc.check_rectified
         self._range_warned = False
+        self._frames = 0
 
     def geometry(self, width: int, height: int, native: tuple[int, int] | None = None) -> StereoCalibration:
         """The calibration for ``width x height`` frames captured at ``native`` (``None`` = not resized):
@@ -105,18 +106,29 @@ class DisparityStage:
         with timer(result, key):
             disp = self._matcher.compute(left, right, allow_empty=True)
         result.disparity = disp
-        self._check_range(result, disp)
+        self._check_range(result, disp, left, right)
         require_valid(disp)
 
-    def _check_range(self, result: FrameResult, disp) -> None:
-        """Warn (once in the log, every frame in ``extras``) when the scene reaches the top of the range."""
+    def _check_range(self, result: FrameResult, disp, left, right) -> None:
+        """Warn (once in the log, in ``extras`` on every frame checked) when the scene is nearer than the
+        disparity range: valid disparities piling up at its top, or, on the first frame and every
+        ``stereo.range_check_every``-th, a coarse pass with twice the range (:func:`range_probe`)
+        finding more than 1 % of the matches beyond it."""
+        sc = self.config.stereo
+        nd = disp.num_disparities
+        if not nd:
+            return
         share = range_saturation(disp)
+        if sc.range_check_every and self._frames % sc.range_check_every == 0:
+            with timer(result, "stereo.range_probe"):
+                share = max(share, range_probe(left, right, nd))
+        self._frames += 1
         if share <= RANGE_SATURATION_SHARE:
             return
-        nd = disp.num_disparities
         near = disp.focal_px * disp.baseline_m / max(nd + disp.doffs, 1e-6)
-        msg = (f"{100 * share:.1f} % of the valid disparities are at the top of the {nd}-disparity range: the "
-               f"scene is nearer than {near:.2f} m; raise stereo.num_disparities or lower stereo.min_distance_m")
+        msg = (f"{100 * share:.1f} % of the scene lies beyond the {nd}-disparity range: parts of it are nearer "
+               f"than {near:.2f} m and get no or wrong depth; raise stereo.num_disparities or lower "
+               f"stereo.min_distance_m")
         result.extras["stereo_range_warning"] = msg
         if not self._range_warned:
             log.warning(msg)
