@@ -40,8 +40,9 @@ def test_default_eval_beats_plain_sgbm_on_every_dev_pair():
 def test_range_from_calibration_or_nearest_distance():
     cfg = StereoConfig()
     assert disparity_range(cfg, 1038.0, 0.176, 53.3, ndisp=73) == 80  # Middlebury ndisp
-    # KITTI at full size: f*B = 384.4 px*m, nearest distance of interest 2 m -> 192.2 - 0 -> 208
-    assert disparity_range(cfg, 721.5, 0.5327, 0.0) == 208
+    # KITTI at full size: f*B = 384.4 px*m, nearest distance of interest 2 m -> 192.2 px -> 208
+    assert disparity_range(cfg.model_copy(update={"min_distance_m": 2.0}), 721.5, 0.5327, 0.0) == 208
+    assert disparity_range(cfg, 381.4, 0.12) == 96  # the demo camera, default 0.5 m: 91.5 px -> 96
     assert disparity_range(cfg.model_copy(update={"min_distance_m": 3.0}), 721.5 * 640 / 1242, 0.5327) == 80
     assert disparity_range(cfg.model_copy(update={"num_disparities": 48}), 721.5, 0.5327) == 48
     assert disparity_range(cfg.model_copy(update={"min_distance_m": 0.01}), 721.5, 0.5327) == 256  # capped
@@ -55,7 +56,7 @@ def test_eval_warns_when_ground_truth_exceeds_the_range(caplog):
     assert item["num_disparities"] == 64 and "reaches" in item["range_warning"]
     assert any("only 64 disparities" in n for n in r.notes)
     assert "only 64 disparities" in caplog.text
-    ok = runners.eval_stereo(data, StereoConfig(), progress=False)  # auto: 208 disparities
+    ok = runners.eval_stereo(data, StereoConfig(), progress=False)  # auto: 0.5 m -> 769 px, capped at 256
     assert "range_warning" not in ok.items[0]
 
 

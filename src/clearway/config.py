@@ -126,7 +126,8 @@ class StereoConfig(_Section):
     num_disparities: int | Literal["auto"] = Field(
         "auto", description="SGBM range (multiple of 16) or auto = the calibration's ndisp, else "
         "f*B/min_distance_m - doffs, rounded up to 16")
-    min_distance_m: float = Field(2.0, gt=0, description="nearest distance of interest, metres (auto range)")
+    min_distance_m: float = Field(0.5, gt=0, description="nearest distance of interest, metres (auto range; 0.5 m: "
+                                  "arm's length for a walker, a robot's bumper)")
     max_auto_disparities: int = Field(256, ge=16, multiple_of=16, description="cap of the auto range")
     block_size: int = Field(5, ge=1)
     p1: int | None = Field(None, description="default 8*channels*block_size^2")

@@ -1,6 +1,11 @@
 """Micro-benchmarks of the stereo concept (``clearway bench --micro``).
 
-SGBM at 640x360 with 64 disparities (seed 004 parameters) on a synthetic textured pair, its
+Issue #18 rows first, at 640x360 with 64 disparities on a synthetic textured pair, measured
+interleaved (baseline and candidate alternate in one loop, so the shared machine's load hits both):
+the plain OpenCV SGBM reference (:func:`clearway.stereo.disparity.plain_sgbm`) against the default
+matcher (left margin + coarse left-right check), the full-scale left-right check and WLS; the learned
+backends' cost per frame (HITNet, AnyNet) when their models are found. Then the seed-004 rows:
+SGBM at 640x360 with 64 disparities (seed 004 parameters), its
 variants against it (3-way mode, half-resolution matching), per-object distance for 10 boxes,
 the stereo pipeline end to end (disparity -> distance + obstacle map -> collision), and, when the
 detector module and a YOLOv8n model are available, the same pipeline with detection running
@@ -72,6 +77,62 @@ def detector_model() -> str:
     return str(fixture.resolve()) if fixture.is_file() else "clearway-yolov8n-int8-onnx"
 
 
+def interleaved(fns: dict[str, object], runs: int, warmup: int) -> dict[str, Stats]:
+    """Time several callables alternately (``runs`` rounds after ``warmup``), one :class:`Stats` each."""
+    import time
+
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    samples: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(runs):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            samples[k].append((time.perf_counter() - t0) * 1e3)
+    return {k: Stats.of(v) for k, v in samples.items()}
+
+
+def issue18_rows(left: np.ndarray, right: np.ndarray, runs: int, warmup: int) -> list[BenchRow]:
+    """Plain SGBM vs the default filters (and variants), and the learned backends, at 640x360 / 64."""
+    from ..errors import ClearwayError
+    from .disparity import StereoMatcher, plain_sgbm
+    from .learned import LearnedMatcher
+
+    cfg = StereoConfig(num_disparities=ND)
+    fns = {"plain": lambda: plain_sgbm(left, right, ND)}
+    for label, c in (("default", cfg), ("lr_full_scale", cfg.model_copy(update={"lr_scale": 1.0})),
+                     ("no_lr_check", cfg.model_copy(update={"lr_check": False})),
+                     ("wls", cfg.model_copy(update={"wls": True}))):
+        m = StereoMatcher(F_PX, B_M, config=c)
+        fns[label] = lambda m=m: m.compute(left, right, allow_empty=True)
+    notes = {"default": "3way grey, left margin, LR check at 0.5 scale, uniqueness 15",
+             "lr_full_scale": "LR check with a full-scale right pass", "no_lr_check": "left margin only",
+             "wls": "WLS with its confidence map (cv2.ximgproc)"}
+    learned_notes = {}
+    for method in ("hitnet", "anynet"):
+        try:
+            lm = LearnedMatcher(F_PX, B_M, config=StereoConfig(method=method))
+        except ClearwayError as exc:
+            learned_notes[method] = f"skipped: {exc}"
+            continue
+        fns[method] = lambda lm=lm: lm.compute(left, right, allow_empty=True)
+        notes[method] = f"{method} through ONNX Runtime, photometric validity, {lm.nets[0].path.name}"
+    stats = interleaved(fns, runs, warmup)
+    base = f"stereo.plain_sgbm_{W}x{H}_nd{ND}"
+    rows = [BenchRow(base, stats["plain"], note="issue #18 reference: cv2.StereoSGBM 3way grey, P1 8*25, P2 32*25")]
+    for k, st in stats.items():
+        if k == "plain":
+            continue
+        cost = st.median / stats["plain"].median
+        rows.append(BenchRow(f"stereo.{k}_{W}x{H}" + ("" if k in ("hitnet", "anynet") else f"_nd{ND}"), st,
+                             baseline=base, ratio=stats["plain"].median / st.median,
+                             note=f"{notes[k]}; cost {cost:.2f}x plain SGBM"))
+    for method, note in learned_notes.items():
+        rows.append(BenchRow(f"stereo.{method}_{W}x{H}", Stats.of([]), note=note))
+    return rows
+
+
 def run(quick: bool = False) -> list[BenchRow]:
     from .disparity import StereoMatcher
     from .distance import object_distances
@@ -79,13 +140,14 @@ def run(quick: bool = False) -> list[BenchRow]:
 
     runs, warmup = (8, 2) if quick else (40, 5)
     left, right = synthetic_pair()
-    rows: list[BenchRow] = []
+    rows: list[BenchRow] = issue18_rows(left, right, max(4, runs // 2) if quick else 20, 2)
 
-    base_cfg = StereoConfig(num_disparities=ND)
+    base_cfg = StereoConfig(num_disparities=ND, mode="sgbm", grayscale=False, uniqueness_ratio=10,
+                            speckle_window_size=100, speckle_range=32, lr_check=False, pad_left=False)
     m = StereoMatcher(F_PX, B_M, config=base_cfg)
     base = measure(lambda: m.compute(left, right), runs=runs, warmup=warmup)
     name = f"stereo.sgbm_{W}x{H}_nd{ND}"
-    rows.append(BenchRow(name, base, note="seed 004 parameters, mode sgbm, colour input"))
+    rows.append(BenchRow(name, base, note="seed 004 parameters, mode sgbm, colour input, no filters"))
     for label, cfg in (("3way", base_cfg.model_copy(update={"mode": "3way"})),
                        ("half_res", base_cfg.model_copy(update={"downscale": 0.5})),
                        ("grey", base_cfg.model_copy(update={"grayscale": True}))):

@@ -206,17 +206,24 @@ class StereoMatcher:
         pad = max(0, m.getMinDisparity() + m.getNumDisparities())
         fl, fr = (cv2.copyMakeBorder(cv2.flip(im, 1), 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
                   for im in (left, right))
-        raw_r = m.compute(fr, fl)[:, pad:]
-        ok_r = cv2.flip((raw_r > (m.getMinDisparity() - 1) * 16).astype(np.uint8), 1)
-        disp_r = cv2.flip(raw_r, 1).astype(np.float32) / 16.0 / sx
-        if sx != 1.0:
-            disp_r = cv2.resize(disp_r, (w, h), interpolation=cv2.INTER_NEAREST)
-            ok_r = cv2.resize(ok_r, (w, h), interpolation=cv2.INTER_NEAREST)
-        xs = np.arange(w, dtype=np.float32)[None, :] - disp
-        xr = np.clip(np.round(xs).astype(np.int64), 0, w - 1)
-        dr = np.take_along_axis(disp_r, xr, axis=1)
-        okr = np.take_along_axis(ok_r, xr, axis=1).astype(bool)
-        return (xs >= 0) & okr & (np.abs(disp - dr) <= max(max_diff, 1.0 / sx))
+        raw_r = cv2.flip(m.compute(fr, fl)[:, pad:], 1)
+        # invalid right pixels become -1e4: they never agree with a left disparity
+        disp_r = np.where(raw_r > (m.getMinDisparity() - 1) * 16, raw_r.astype(np.float32) / (16.0 * sx),
+                          np.float32(-1e4)).astype(np.float32)
+        # d_right at x_left - d, looked up in the coarse map (nearest): x_coarse = (x - d) * sx
+        xs, ys = self._grid(w, h)
+        mapx = (xs - disp) * np.float32(sx)
+        dr = cv2.remap(disp_r, mapx, ys * np.float32(sx), cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=-1e4)
+        return (mapx >= 0) & (np.abs(disp - dr) <= max(max_diff, 1.0 / sx))
+
+    def _grid(self, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinate maps ``(x, y)`` float32 for ``w x h``, cached."""
+        g = getattr(self, "_grids", {})
+        if (w, h) not in g:
+            g[(w, h)] = tuple(np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)))
+            self._grids = g
+        return g[(w, h)]
 
     def _wls(self, matcher: Any, left: np.ndarray, right: np.ndarray, raw: np.ndarray) -> tuple[np.ndarray,
                                                                                               np.ndarray]:

@@ -35,6 +35,7 @@ from .obstacles import fit_ground, ground_from_geometry, obstacle_map
 from .rectify import Rectifier, check_rectified
 
 log = logging.getLogger("clearway.stereo")
+NEARNESS_SCALE_PX = 64.0  # stereo nearness = d / 64 px with an auto range (seed 004's default range)
 RANGE_SATURATION_SHARE = 0.01  # more than 1 % of the matches at or beyond the range's top: a nearer scene
 
 
@@ -162,7 +163,9 @@ class DistanceStage:
             dets.data["distance_sigma_m"] = depth_sigma(dist, sigma_d, disp.focal_px, disp.baseline_m).astype(
                 np.float32)
         if result.depth is None:
-            nd = float(disp.num_disparities or (sc.num_disparities if sc.num_disparities != "auto" else 64))
+            # nearness = d / the configured range; an auto range keeps the seed's 64 px scale, so the
+            # nearness rules downstream do not change meaning with the calibration
+            nd = float(sc.num_disparities if sc.num_disparities != "auto" else NEARNESS_SCALE_PX)
             nearness = np.clip(np.where(disp.valid, disp.values, 0.0) / nd, 0.0, 1.0)
             result.depth = DepthMap(nearness=nearness, metric_m=disp.depth_m(), source="stereo")
         need_map = sc.obstacles and result.obstacle_map is None
