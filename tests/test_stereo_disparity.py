@@ -75,14 +75,16 @@ def test_lr_check_removes_occluded_strip():
     assert removed_bad / bad_plain.sum() > 5 * removed_good / good_plain.sum()
 
 
-@pytest.mark.skipif(has_ximgproc(), reason="opencv-contrib is installed")
-def test_wls_without_contrib_says_so():
-    with pytest.raises(MissingExtraError, match="opencv-contrib"):
+def test_wls_is_in_the_core_install(monkeypatch):
+    assert has_ximgproc()  # opencv-contrib-python-headless is the core OpenCV: no extra needed
+    import clearway.stereo.disparity as D
+
+    monkeypatch.setattr(D, "has_ximgproc", lambda: False)  # e.g. opencv-python-headless installed over it
+    with pytest.raises(MissingExtraError, match="opencv-contrib-python-headless"):
         StereoMatcher(*GEOM, config=StereoConfig(wls=True))
 
 
-@pytest.mark.skipif(not has_ximgproc(), reason="needs opencv-contrib (cv2.ximgproc)")
-def test_wls_with_contrib():
+def test_wls_filter():
     d_true = np.full((120, 200), 12.0, np.float32)
     left, right = shifted_pair(d_true, seed=4)
     disp = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, wls=True))
