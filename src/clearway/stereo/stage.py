@@ -73,9 +73,9 @@ class DisparityStage:
             cal = rectified_calibration(float(sc.focal_px), float(sc.baseline_m), native,
                                         source="stereo.focal_px/baseline_m")
         else:
+            if not self.calibration.size_known:  # fixed once, from the first frame as captured
+                self.calibration = self.calibration.with_image_size(*native)
             cal = self.calibration
-            if not cal.size_known:
-                cal = cal.with_image_size(*native)
         return cal.rescaled(width, height)
 
     def _setup(self, frame) -> None:
