@@ -34,9 +34,12 @@ from ..errors import CalibrationError, InputError, ModelError
 from ..types import Disparity
 from .rectify import check_pair
 
-MODEL_NAMES = {
-    "hitnet": ("clearway-hitnet-eth3d-onnx",),
-    "anynet": ("clearway-anynet-kitti2015-400x896-onnx", "clearway-anynet-kitti2015-512x768-onnx"),
+# the shared model files (DERIVED ONNX exports, no public URL of the exact files) and their sha256
+# from shared/models/MODELS.md, "Learned stereo"
+MODEL_FILES = {
+    "hitnet": {"hitnet_eth3d_nchw_dynamic.onnx": "63152842873ac1dfaa6edec050e92e69417b17ade18f5474ef0a752d2c80413d"},
+    "anynet": {"anynet_kitti2015_spn_400x896.onnx": "e869ee31d3636b74d2cb8fca24d1a9e2bdfff90cdbc4699e4334f632799d3609",
+               "anynet_kitti2015_spn_512x768.onnx": "c48669fce8974f583655a23df899cf1fd7c04008bd3e25a593e8d124d06771b1"},
 }
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
 IMAGENET_STD = np.array([0.229, 0.224, 0.225], np.float32)
@@ -49,28 +52,30 @@ def _fixture_dirs() -> list[Path]:
 
 
 def resolve_models(method: str, model: str | None) -> list[Path]:
-    """Model files for ``method``: ``model`` (a path or registry name; for AnyNet a comma-separated list
-    of fixed-size files), else the registry entries found in the model cache, ``CLEARWAY_MODEL_PATH``
-    or the shared fixtures folder (``$CLEARWAY_FIXTURES/models``, default ``../shared/models``)."""
-    from ..models.cache import resolve_model
-    from ..models.registry import REGISTRY
+    """Model files for ``method``: ``model`` (a path; for AnyNet a comma-separated list of fixed-size
+    files), else the known files (:data:`MODEL_FILES`, checksum verified) found in the model cache,
+    ``CLEARWAY_MODEL_PATH`` or the shared fixtures folder (``$CLEARWAY_FIXTURES/models``, default
+    ``../shared/models``)."""
+    from ..models.cache import search_dirs, verify
 
     if model:
-        return [resolve_model(m.strip()) for m in str(model).split(",") if m.strip()]
+        paths = [Path(m.strip()).expanduser() for m in str(model).split(",") if m.strip()]
+        for p in paths:
+            if not p.is_file():
+                raise ModelError(f"stereo model file not found: {p} (stereo.model)")
+        return paths
     found: list[Path] = []
-    for name in MODEL_NAMES[method]:
-        try:
-            found.append(resolve_model(name))
-        except ModelError:
-            for d in _fixture_dirs():
-                p = d / REGISTRY[name].filename
-                if p.is_file():
-                    found.append(p)
-                    break
+    for filename, sha in MODEL_FILES[method].items():
+        for d in [*search_dirs(), *_fixture_dirs()]:
+            p = d / filename
+            if p.is_file():
+                verify(p, sha)
+                found.append(p)
+                break
     if not found:
-        files = ", ".join(REGISTRY[n].filename for n in MODEL_NAMES[method])
-        raise ModelError(f"stereo.method = {method!r} needs its ONNX model ({files}): put it in a folder listed in "
-                         f"CLEARWAY_MODEL_PATH or set stereo.model to the file")
+        raise ModelError(f"stereo.method = {method!r} needs its ONNX model ({', '.join(MODEL_FILES[method])}, "
+                         f"shared/models): put it in a folder listed in CLEARWAY_MODEL_PATH or set stereo.model to "
+                         f"the file")
     return found
 
 
@@ -125,7 +130,7 @@ class LearnedMatcher:
         if not baseline_m > 0:
             raise CalibrationError(f"stereo baseline must be positive, got {baseline_m} m")
         self.config = config or StereoConfig(method="hitnet")
-        if self.config.method not in MODEL_NAMES:
+        if self.config.method not in MODEL_FILES:
             raise ModelError(f"stereo.method {self.config.method!r} is not a learned backend (hitnet, anynet)")
         self.focal_px, self.baseline_m, self.doffs = float(focal_px), float(baseline_m), float(doffs)
         self.nets = [_Net(p, threads) for p in resolve_models(self.config.method, self.config.model)]
