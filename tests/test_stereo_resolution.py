@@ -6,6 +6,8 @@ import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from clearway.config import load_config
 from clearway.errors import CalibrationError
@@ -160,3 +162,21 @@ def test_environment_has_no_separate_contrib_extra():
     pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
     assert "contrib" not in pyproject["project"]["optional-dependencies"]
     assert any(d.startswith("opencv-contrib-python-headless") for d in pyproject["project"]["dependencies"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(f=st.floats(200, 3000), b=st.floats(0.05, 1.5), w=st.integers(320, 2000), aspect=st.floats(0.3, 1.0),
+       s=st.floats(0.2, 2.0), doffs=st.floats(0, 60), z=st.floats(1.0, 80.0))
+def test_rescaled_keeps_metric_depth_and_round_trips(f, b, w, aspect, s, doffs, z):
+    h = max(16, round(w * aspect))
+    c = rectified_calibration(f, b, (w, h), doffs=doffs)
+    w2, h2 = max(16, round(w * s)), max(16, round(h * s))
+    if abs(w2 / w - h2 / h) > 0.01 * max(w2 / w, h2 / h):
+        return  # rounding changed the aspect: refused by design
+    c2 = c.rescaled(w2, h2)
+    # a point at depth z has disparity f*B/z - doffs; its pixel disparity scales with the image width
+    d = f * b / z - doffs
+    d2 = d * w2 / w
+    assert c2.focal_px * c2.baseline_m / (d2 + c2.doffs) == pytest.approx(z, rel=1e-6)
+    back = c2.rescaled(w, h)
+    assert back.K1 == pytest.approx(c.K1, rel=1e-9, abs=1e-9) and back.doffs == pytest.approx(c.doffs)
