@@ -17,10 +17,15 @@ from conftest import shared_path
 GEOM = (500.0, 0.1)  # focal px, baseline m
 
 
-def test_seed_defaults():
+def test_defaults():
     p = sgbm_params(StereoConfig())
     assert (p["blockSize"], p["P1"], p["P2"]) == (5, 8 * 3 * 5**2, 32 * 3 * 5**2)
-    assert (p["uniquenessRatio"], p["speckleWindowSize"], p["speckleRange"]) == (10, 100, 32)
+    assert sgbm_params(StereoConfig(), channels=1)["P1"] == 8 * 5**2  # grey input: P1/P2 per channel count
+    # speckle window 0.06 % of the image (138 px at 640x360), range 2 px
+    assert (p["uniquenessRatio"], p["speckleWindowSize"], p["speckleRange"]) == (15, 138, 2)
+    assert sgbm_params(StereoConfig(), image_size=(1280, 720))["speckleWindowSize"] == 553
+    c = StereoConfig()
+    assert (c.mode, c.grayscale, c.lr_check, c.num_disparities) == ("3way", True, True, "auto")
     assert sgbm_params(StereoConfig(num_disparities=64), scale=0.5)["numDisparities"] == 32
     assert sgbm_params(StereoConfig(p1=10, p2=99), channels=1)["P1"] == 10
 
@@ -31,7 +36,10 @@ def test_constant_shift_recovered(mode):
     left, right = shifted_pair(d_true)
     disp = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, mode=mode))
     assert disp.coverage > 0.6
-    assert not disp.valid[:, :32].any()  # no full search range there
+    assert disp.valid[:, :12].mean() < 0.01  # not seen by the right camera: (almost) no depth there
+    assert disp.valid[:, 14:32].mean() > 0.8  # the left strip is matched (pad_left), not given up
+    unpadded = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, mode=mode, pad_left=False))
+    assert not unpadded.valid[:, :32].any()  # without padding: no full search range there
     m = disparity_metrics(disp.values, d_true, disp.valid)
     assert m["epe"] < 0.3 and m["bad1"] < 0.02
     z = disp.depth_m()
@@ -52,7 +60,8 @@ def test_lr_check_removes_occluded_strip():
     d_true = np.full((120, 240), 8.0, np.float32)
     d_true[30:90, 120:180] = 24.0
     left, right = shifted_pair(d_true, seed=5)
-    plain = StereoMatcher(*GEOM, config=StereoConfig(num_disparities=32, disp12_max_diff=-1)).raw(left, right)
+    plain = StereoMatcher(*GEOM, config=StereoConfig(num_disparities=32, disp12_max_diff=-1,
+                                                     lr_check=False)).raw(left, right)
     lr = StereoMatcher(*GEOM, config=StereoConfig(num_disparities=32, disp12_max_diff=-1, lr_check=True)).raw(left,
                                                                                                                right)
     bad_plain = plain[1] & (np.abs(plain[0] - d_true) > 2)
@@ -66,14 +75,16 @@ def test_lr_check_removes_occluded_strip():
     assert removed_bad / bad_plain.sum() > 5 * removed_good / good_plain.sum()
 
 
-@pytest.mark.skipif(has_ximgproc(), reason="opencv-contrib is installed")
-def test_wls_without_contrib_says_so():
-    with pytest.raises(MissingExtraError, match="opencv-contrib"):
+def test_wls_is_in_the_core_install(monkeypatch):
+    assert has_ximgproc()  # opencv-contrib-python-headless is the core OpenCV: no extra needed
+    import clearway.stereo.disparity as D
+
+    monkeypatch.setattr(D, "has_ximgproc", lambda: False)  # e.g. opencv-python-headless installed over it
+    with pytest.raises(MissingExtraError, match="opencv-contrib-python-headless"):
         StereoMatcher(*GEOM, config=StereoConfig(wls=True))
 
 
-@pytest.mark.skipif(not has_ximgproc(), reason="needs opencv-contrib (cv2.ximgproc)")
-def test_wls_with_contrib():
+def test_wls_filter():
     d_true = np.full((120, 200), 12.0, np.float32)
     left, right = shifted_pair(d_true, seed=4)
     disp = compute_disparity(left, right, GEOM, StereoConfig(num_disparities=32, wls=True))

@@ -76,7 +76,9 @@ class Frame:
         timestamp: seconds; media time for files, ``time.monotonic()`` for live sources.
         right: optional right image of a rectified stereo pair, same shape as ``image``.
         source: free-form name of the source (path, URL, camera index).
-        raw_size: ``(width, height)`` in pixels as decoded, before any resizing (``None`` = unknown).
+        raw_size: ``(width, height)`` in pixels as decoded / captured, before any resizing by the source
+            (``source.target_width``); ``None`` = unknown, taken as the image's own size. Stereo uses it to
+            rescale a calibration that carries no image size of its own.
         decode_error: what the decoder reported for a damaged input (e.g. a truncated JPEG), else ``None``.
         live: the frame comes from a live source (camera, stream); enables the frozen-frame check.
     """
@@ -365,6 +367,8 @@ class Disparity:
         focal_px: focal length of the rectified left camera, pixels.
         baseline_m: stereo baseline, metres (> 0).
         doffs: disparity offset in pixels (Middlebury's ``doffs``; 0 for KITTI and most rigs).
+        num_disparities: the searched range in px (``None`` = not known); a disparity at its top may be
+            a nearer scene clipped to the range.
     """
 
     values: np.ndarray
@@ -372,6 +376,7 @@ class Disparity:
     focal_px: float
     baseline_m: float
     doffs: float = 0.0
+    num_disparities: int | None = None
 
     def __post_init__(self) -> None:
         self.values = np.asarray(self.values, dtype=np.float32)

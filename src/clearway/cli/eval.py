@@ -25,7 +25,10 @@ from .common import config_options, handle_errors, load_cli_config
               help="detection: confidence threshold for precision / recall / F1")
 @click.option("--num-disparities", "num_disparities", default=None, metavar="N|auto",
               help="stereo: SGBM disparity range (a multiple of 16, or 'auto' = the dataset's range: Middlebury "
-                   "ndisp, else the GT maximum, rounded up to 16); default: the config's stereo.num_disparities")
+                   "ndisp, else the GT maximum, rounded up to 16); default: the config's stereo.num_disparities "
+                   "(auto: the calibration's ndisp or f*B/stereo.min_distance_m)")
+@click.option("--baseline", is_flag=True,
+              help="stereo: also score the plain OpenCV SGBM reference (3-way, grey) in the same run")
 @click.option("--format", "fmt", type=click.Choice(["auto", "yolo", "coco", "kitti"]), default="auto",
               show_default=True, help="detection: label format (auto prefers a folder's YOLO labels over COCO JSON)")
 @click.option("--scaling", type=click.Choice(["median", "none"]), default="median", show_default=True,
@@ -43,7 +46,7 @@ from .common import config_options, handle_errors, load_cli_config
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
-def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered,
+def command(kind, data, model, predictions, source, conf, baseline, fmt, num_disparities, scaling, include_unregistered,
             depth_model, boxes, limit, report_dir, json_out, progress, config_path, preset, overrides) -> None:
     """Evaluate KIND on the labelled DATA (``ttc``: DATA is ``synthetic``, the rendered approach scenarios).
 
@@ -59,7 +62,7 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
     config = load_cli_config(config_path, preset, overrides)
     evals = evaluate(kind, data, config, model=model, predictions=predictions, source=source, conf=conf, fmt=fmt,
                      num_disparities=num_disparities, scaling=scaling, include_unregistered=include_unregistered,
-                     depth_model=depth_model, boxes=boxes, limit=limit, progress=progress)
+                     depth_model=depth_model, boxes=boxes, baseline=baseline, limit=limit, progress=progress)
     for r in evals:
         click.echo(R.section(r))
     if json_out:

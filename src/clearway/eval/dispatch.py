@@ -77,7 +77,8 @@ def parse_num_disparities(value: str | int | None) -> int | str | None:
 def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = None, predictions: str | None = None,
              source: str | None = None, conf: float = 0.25, fmt: str = "auto",
              num_disparities: str | int | None = None, scaling: str = "median", include_unregistered: bool = False,
-             depth_model: str | None = None, boxes: str = "detector", limit: int | None = None,
+             depth_model: str | None = None, boxes: str = "detector", baseline: bool = False,
+             limit: int | None = None,
              progress: bool = True) -> list[EvalResult]:
     """Score ``kind`` on the labelled ``data`` with ``config``; the options are those of ``clearway eval``
     (``ttc``: ``data`` is ``synthetic``, the rendered approach scenarios)."""
@@ -103,7 +104,7 @@ def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = No
                                        fmt=fmt)]
     if kind == "stereo":
         return [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
-                                    num_disparities=parse_num_disparities(num_disparities))]
+                                    num_disparities=parse_num_disparities(num_disparities), baseline=baseline)]
     if kind == "ttc":
         from .ttc import eval_ttc
 

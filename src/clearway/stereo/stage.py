@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 
@@ -26,11 +27,16 @@ from ..pipeline import timer
 from ..types import DepthMap, FrameResult, HazardWarning, WarningLevel
 from .calibration import StereoCalibration, load_calibration, rectified_calibration
 from .collision import CollisionMonitor
-from .disparity import StereoMatcher, require_valid
-from .distance import object_distances
+from .disparity import range_probe, range_saturation, require_valid
+from .distance import box_disparity_spread, depth_sigma, object_distances
 from .dropoff import FloorMemory, GroundDrop, detect_drop
+from .learned import make_matcher
 from .obstacles import fit_ground, ground_from_geometry, obstacle_map
 from .rectify import Rectifier, check_rectified
+
+log = logging.getLogger("clearway.stereo")
+NEARNESS_SCALE_PX = 64.0  # stereo nearness = d / 64 px with an auto range (seed 004's default range)
+RANGE_SATURATION_SHARE = 0.01  # more than 1 % of the matches at or beyond the range's top: a nearer scene
 
 
 class DisparityStage:
@@ -42,33 +48,45 @@ class DisparityStage:
         self.calibration: StereoCalibration | None = None
         self.rectifier: Rectifier | None = None
         if sc.calibration:
-            self.calibration = load_calibration(sc.calibration)
-            if not sc.rectified and not self.calibration.rectified:
-                self.rectifier = Rectifier(self.calibration)
+            self.calibration = load_calibration(sc.calibration, min_baseline_m=sc.min_baseline_m,
+                                                max_baseline_m=sc.max_baseline_m)
         elif not (sc.focal_px and sc.baseline_m):
             raise CalibrationError("stereo needs the camera geometry: set stereo.calibration to a calibration file "
                                    "(run 'clearway calibrate'), or stereo.focal_px and stereo.baseline_m for a "
                                    "rectified pair")
-        if not sc.rectified and self.rectifier is None and (self.calibration is None or
-                                                            not self.calibration.rectified):
+        if not sc.rectified and (self.calibration is None or self.calibration.rectified):
             raise CalibrationError("stereo.rectified is false but no calibration with distortion/rotation is "
                                    "given to rectify with (stereo.calibration)")
-        self._matcher: StereoMatcher | None = None
+        self._matcher = None
+        self._size: tuple[int, int] | None = None
         self._checked = not sc.check_rectified
+        self._range_warned = False
+        self._frames = 0
 
-    def _geometry(self, width: int, height: int) -> StereoCalibration:
+    def geometry(self, width: int, height: int, native: tuple[int, int] | None = None) -> StereoCalibration:
+        """The calibration for ``width x height`` frames captured at ``native`` (``None`` = not resized):
+        a file without an image size takes the captured size, then every calibration is rescaled to
+        the processed size (:meth:`StereoCalibration.rescaled`)."""
         sc = self.config.stereo
+        native = tuple(native) if native else (width, height)
         if self.calibration is None:
-            return rectified_calibration(float(sc.focal_px), float(sc.baseline_m), (width, height),
-                                         source="stereo.focal_px/baseline_m")
-        cal = self.rectifier.rectified_calibration if self.rectifier is not None else self.calibration
-        cw, ch = cal.image_size
-        if cal.size_known and (cw, ch) != (width, height):
-            sx, sy = width / cw, height / ch
-            if abs(sx - sy) > 0.01 * sx or self.rectifier is not None:
-                cal.check_frame(width, height)  # raises: aspect changed, or maps need the calibrated size
-            cal = cal.scaled(sx, sy)
-        return cal
+            cal = rectified_calibration(float(sc.focal_px), float(sc.baseline_m), native,
+                                        source="stereo.focal_px/baseline_m")
+        else:
+            if not self.calibration.size_known:  # fixed once, from the first frame as captured
+                self.calibration = self.calibration.with_image_size(*native)
+            cal = self.calibration
+        return cal.rescaled(width, height)
+
+    def _setup(self, frame) -> None:
+        w, h = frame.width, frame.height
+        cal = self.geometry(w, h, frame.raw_size)
+        self.rectifier = None
+        if not self.config.stereo.rectified and not cal.rectified:
+            self.rectifier = Rectifier(cal)
+            cal = self.rectifier.rectified_calibration
+        self._matcher = make_matcher(cal.focal_px, cal.baseline_m, cal.doffs, self.config.stereo, cal.ndisp)
+        self._size = (w, h)
 
     def __call__(self, result: FrameResult) -> None:
         frame = result.frame
@@ -77,6 +95,8 @@ class DisparityStage:
                              "'side_by_side'")
         if "stereo_down" in result.extras:
             return  # the right camera is unusable (clearway.health): no disparity, distances unknown
+        if self._matcher is None or self._size != (frame.width, frame.height):
+            self._setup(frame)
         left, right = frame.image, frame.right
         if self.rectifier is not None:
             with timer(result, "stereo.rectify"):
@@ -85,13 +105,37 @@ class DisparityStage:
             with timer(result, "stereo.check"):
                 check_rectified(left, right, self.config.stereo.max_row_offset_px)
             self._checked = True
-        if self._matcher is None:
-            cal = self._geometry(left.shape[1], left.shape[0])
-            self._matcher = StereoMatcher(cal.focal_px, cal.baseline_m, cal.doffs, self.config.stereo)
-        with timer(result, "stereo.sgbm"):
+        key = "stereo.sgbm" if self.config.stereo.method == "sgbm" else f"stereo.{self.config.stereo.method}"
+        with timer(result, key):
             disp = self._matcher.compute(left, right, allow_empty=True)
         result.disparity = disp
+        self._check_range(result, disp, left, right)
         require_valid(disp)
+
+    def _check_range(self, result: FrameResult, disp, left, right) -> None:
+        """Warn (once in the log, in ``extras`` on every frame checked) when the scene is nearer than the
+        disparity range: valid disparities piling up at its top, or, on the first frame and every
+        ``stereo.range_check_every``-th, a coarse pass with twice the range (:func:`range_probe`)
+        finding more than 1 % of the matches beyond it."""
+        sc = self.config.stereo
+        nd = disp.num_disparities
+        if not nd:
+            return
+        share = range_saturation(disp)
+        if sc.range_check_every and self._frames % sc.range_check_every == 0:
+            with timer(result, "stereo.range_probe"):
+                share = max(share, range_probe(left, right, nd))
+        self._frames += 1
+        if share <= RANGE_SATURATION_SHARE:
+            return
+        near = disp.focal_px * disp.baseline_m / max(nd + disp.doffs, 1e-6)
+        msg = (f"{100 * share:.1f} % of the scene lies beyond the {nd}-disparity range: parts of it are nearer "
+               f"than {near:.2f} m and get no or wrong depth; raise stereo.num_disparities or lower "
+               f"stereo.min_distance_m")
+        result.extras["stereo_range_warning"] = msg
+        if not self._range_warned:
+            log.warning(msg)
+            self._range_warned = True
 
     def reset(self) -> None:
         self._checked = not self.config.stereo.check_rectified
@@ -114,11 +158,17 @@ class DistanceStage:
         if dets is not None and len(dets):
             with timer(result, "stereo_distance.objects"):
                 dist, med, count = object_distances(dets, disp, sc.box_shrink, sc.min_valid_px, return_stats=True)
+                sigma_d = box_disparity_spread(disp, dets.xyxy, sc.box_shrink)
             dets.distance_m = dist
             dets.data["disparity_px"] = med.astype(np.float32)
             dets.data["valid_px"] = count
+            dets.data["distance_sigma_m"] = depth_sigma(dist, sigma_d, disp.focal_px, disp.baseline_m).astype(
+                np.float32)
         if result.depth is None:
-            nearness = np.clip(np.where(disp.valid, disp.values, 0.0) / float(sc.num_disparities), 0.0, 1.0)
+            # nearness = d / the configured range; an auto range keeps the seed's 64 px scale, so the
+            # nearness rules downstream do not change meaning with the calibration
+            nd = float(sc.num_disparities if sc.num_disparities != "auto" else NEARNESS_SCALE_PX)
+            nearness = np.clip(np.where(disp.valid, disp.values, 0.0) / nd, 0.0, 1.0)
             result.depth = DepthMap(nearness=nearness, metric_m=disp.depth_m(), source="stereo")
         need_map = sc.obstacles and result.obstacle_map is None
         ground = None
