@@ -140,19 +140,24 @@ def test_udp_transport_on_loopback():
     rx = recv_socket()
     seen = []
 
-    def encode(grid, counter, action):
-        seen.append((grid.rows, counter, action))
+    def encode(grid, counter, action, flags=0):
+        seen.append((grid.rows, counter, action, flags))
         return np.packbits(grid.occupancy).tobytes() + bytes([counter % 256])
 
     sink = UdpSink(f"127.0.0.1:{rx.getsockname()[1]}", encode=encode)
     stage = OutputsStage(link=sink)
-    stage(rich_result(index=9))
+    clean = rich_result(index=9)
+    clean.errors.clear()
+    stage(clean)
     data = rx.recv(2048)
     assert np.array_equal(np.unpackbits(np.frombuffer(data[:-1], np.uint8))[:48].reshape(6, 8),
                           rich_result().grid.occupancy)
-    assert data[-1] == 9 and seen == [(6, 9, Action.STOP)]
+    assert data[-1] == 9 and seen == [(6, 9, Action.STOP, 0)]
     stage.send_safe_stop(Decision.safe_stop("lost"), 10)  # fail-safe: every cell blocked, STOP
     assert np.unpackbits(np.frombuffer(rx.recv(2048)[:-1], np.uint8))[:48].all()
+    stage(rich_result(index=11))  # a frame with a stage error: all-blocked STOP, fail-safe flag
+    assert np.unpackbits(np.frombuffer(rx.recv(2048)[:-1], np.uint8))[:48].all()
+    assert seen[-1] == (6, 11, Action.STOP, 2)
     stage.close()
     rx.close()
 
@@ -163,9 +168,10 @@ def test_udp_packed_grid_decodes_on_loopback():
     cfg = load_config(overrides={"output": {"udp": f"127.0.0.1:{rx.getsockname()[1]}"}})
     stage = build(cfg)
     result = rich_result(index=42)
+    result.errors.clear()
     stage(result)
     msg = wire.decode_message(rx.recv(4096))
-    assert (msg.rows, msg.cols, msg.frame_counter) == (6, 8, 42)
+    assert (msg.rows, msg.cols, msg.frame) == (6, 8, 42)
     assert np.array_equal(np.asarray(msg.occupancy, bool), result.grid.occupancy)
     assert msg.decision is Action.STOP
     stage.close()
@@ -263,9 +269,11 @@ def test_serial_link_on_a_pty():
     from clearway.io.outputs import SerialSink
 
     master, slave = os.openpty()
-    sink = SerialSink(os.ttyname(slave), 115200, encode=lambda g, c, a: b"G" + bytes([c]) + g.occupancy.tobytes())
+    sink = SerialSink(os.ttyname(slave), 115200, encode=lambda g, c, a, f=0: b"G" + bytes([c]) + g.occupancy.tobytes())
     stage = OutputsStage(link=sink)
-    stage(rich_result(index=5))
+    clean = rich_result(index=5)
+    clean.errors.clear()
+    stage(clean)
     data = os.read(master, 1024)
     assert data[:2] == b"G\x05" and np.frombuffer(data[2:], bool).reshape(6, 8)[2, 1]
     stage.close()

@@ -147,7 +147,7 @@ def test_stalling_live_source_triggers_fail_safe_and_recovers(tmp_path):
     src = Source(lambda: FakeLive(period=0.01, stall_at=6, stall_s=0.7), live=True, name="fake", target_width=None)
     sent = []
     link = UdpSink(f"127.0.0.1:{rx.getsockname()[1]}",
-                   encode=lambda g, c, a: sent.append((g.occupancy.all(), a)) or b"x")
+                   encode=lambda g, c, a, f=0: sent.append((g.occupancy.all(), a)) or b"x")
     outputs = OutputsStage(jsonl=JsonlSink(tmp_path / "o.jsonl"), link=link)
     pipe = Pipeline([], [build_grid(cfg)], [build_decide(cfg)], [outputs])
     summary = Runner(src, pipe, stale_after_s=0.2, max_frames=12, handle_signals=False).run()

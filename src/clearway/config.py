@@ -270,6 +270,11 @@ class OutputConfig(_Section):
     inset: Literal["auto", "depth", "disparity", "none"] = "auto"
     video_fps: float | None = Field(None, gt=0, description="frame rate of the annotated video; None = the source's")
     video_codec: str = Field("mp4v", min_length=4, max_length=4, description="FourCC of the annotated video")
+    link_key_file: str | None = Field(
+        None, description="file holding the grid link's shared key (hex, >= 16 bytes): messages carry a truncated "
+                          "HMAC-SHA256; else $CLEARWAY_LINK_KEY; never the key itself in a config (it is logged)")
+    link_stream_id: int | None = Field(None, ge=1, le=2**32 - 1,
+                                       description="fixed stream id of the grid link; None = random per run")
 
 
 class StageSpec(_Section):

@@ -15,15 +15,34 @@ has ``schema`` (version), ``kind``, ``run_id`` and ``wall_time`` (Unix seconds):
 * ``kind = "summary"``: the end-of-run summary.
 
 The stage is thread-safe: the run loop's watchdog writes events from its own thread.
+
+Fail-safe rules (issue #15):
+
+* **every frame sends a link message**, and it is an all-blocked ``STOP`` with the
+  ``FAIL_SAFE`` flag whenever the frame has an error, no grid, no decision or a safe-stop
+  decision; the link is written first, before the video and the log;
+* ``close`` sends a final all-blocked ``STOP`` with the ``FINAL`` flag (once), whatever
+  ended the run;
+* a failing output (a full disk, an unwritable file, an encoder error) is recorded (an
+  error on that frame, which therefore sends ``STOP``, an ``output_error`` record, the
+  ``disabled`` list) and disabled; the other outputs, the link and the watchdog go on. A
+  link send error is recorded and retried on the next message (a receiver that hears
+  nothing stops), except a closed socket, which disables the link;
+* output files (video, JSONL) and the link target (UDP ``host:port``, serial device) are
+  locked for the run (``fcntl.flock``): a second run on the same path is refused with
+  :class:`~clearway.errors.OutputError` instead of interleaving.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import queue
+import re
 import socket
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -47,6 +66,44 @@ def check_writable(path: str | os.PathLike[str], what: str) -> Path:
     except OSError as exc:
         raise OutputError(f"cannot write {what} output {p}: {exc.strerror or exc}") from None
     return p
+
+
+def _flock(fd: int, what: str, path: object) -> None:
+    """Take an exclusive, non-blocking advisory lock on ``fd`` (released when it is closed)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows: no advisory locks, nothing is refused
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            raise OutputError(f"{what} output {path} is in use by another clearway run (locked); "
+                              "choose another path or stop the other run") from None
+        raise OutputError(f"cannot lock {what} output {path}: {exc.strerror or exc}") from None
+
+
+def lock_path(path: str | os.PathLike[str], what: str) -> int:
+    """Open ``path`` (created, not truncated) and lock it for this run; returns the descriptor."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise OutputError(f"cannot write {what} output {path}: {exc.strerror or exc}") from None
+    _flock(fd, what, path)
+    return fd
+
+
+def lock_target(target: str, what: str) -> int:
+    """Lock a link target that is not a file (``host:port``) through a lock file in the temp folder."""
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", target)
+    path = Path(tempfile.gettempdir()) / f"clearway-{what.lower().replace(' ', '-')}-{name}.lock"
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise OutputError(f"cannot create the lock file {path} for {what} {target}: {exc.strerror or exc}") from None
+    _flock(fd, what, target)
+    return fd
 
 
 def parse_host_port(text: str) -> tuple[str, int]:
@@ -98,7 +155,9 @@ class JsonlSink:
 
     def __init__(self, path: str | os.PathLike[str]):
         self.path = check_writable(path, "JSONL")
-        self._fh = open(self.path, "w", encoding="utf-8")  # closed in close()
+        fd = lock_path(self.path, "JSONL")  # locked before it is truncated: a second run cannot clobber it
+        os.ftruncate(fd, 0)
+        self._fh = os.fdopen(fd, "w", encoding="utf-8")  # closed in close(); the lock goes with it
 
     def write(self, record: dict[str, Any]) -> None:
         """Write one record as one line and flush. NaN/inf become ``null``, unknown objects their ``str``."""
@@ -113,8 +172,11 @@ class JsonlSink:
 
     def close(self) -> None:
         if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+            fh, self._fh = self._fh, None
+            try:
+                fh.close()
+            except OSError:  # a full disk: the unflushed tail is lost, the descriptor is released anyway
+                pass
 
 
 class VideoSink:
@@ -122,6 +184,7 @@ class VideoSink:
 
     def __init__(self, path: str | os.PathLike[str], fps: float | None = None, codec: str = "mp4v"):
         self.path = check_writable(path, "video")
+        self._lock_fd = lock_path(self.path, "video")  # held until close()
         self.fps = fps
         self.codec = codec
         self.frames = 0
@@ -147,6 +210,9 @@ class VideoSink:
         if self._writer is not None:
             self._writer.release()  # writes the MP4 index: the file plays only after this
             self._writer = None
+        if self._lock_fd >= 0:
+            os.close(self._lock_fd)
+            self._lock_fd = -1
 
 
 class VideoWorker:
@@ -165,8 +231,12 @@ class VideoWorker:
         self._thread = threading.Thread(target=self._loop, name="clearway-video", daemon=True)
         self._thread.start()
 
-    def submit(self, result: FrameResult, fps: float | None) -> None:
-        self._queue.put((result, fps))
+    def submit(self, result: FrameResult, fps: float | None, timeout: float = 2.0) -> None:
+        """Queue a frame; an encoder stuck for ``timeout`` s (a hung disk) raises :class:`OutputError`."""
+        try:
+            self._queue.put((result, fps), timeout=timeout)
+        except queue.Full:
+            raise OutputError(f"video encoder stalled for {timeout:.1f} s (disk hung or full?)") from None
 
     def take_errors(self) -> list[str]:
         with self._lock:
@@ -184,63 +254,105 @@ class VideoWorker:
                 with self._lock:
                     self._errors.append(f"video (frame {result.frame.index}): {type(exc).__name__}: {exc}")
 
-    def close(self) -> None:
-        """Write what is queued, then finalise the file."""
-        self._queue.put(None)
-        self._thread.join()
-        self.video.close()
+    def close(self, timeout: float = 30.0) -> None:
+        """Write what is queued, then finalise the file (gives up on a stuck encoder after ``timeout``)."""
+        try:
+            self._queue.put(None, timeout=timeout)
+        except queue.Full:
+            return
+        self._thread.join(timeout)
+        if not self._thread.is_alive():
+            self.video.close()
 
 
 class UdpSink:
-    """Send each frame's packed grid message (``clearway.grid.wire.encode_message``) as one datagram."""
+    """Send each grid message (:class:`clearway.grid.wire.LinkEncoder`) as one datagram.
 
-    def __init__(self, target: str, encode: Any = None):
+    Args:
+        target: ``host:port``.
+        encode: ``encode(grid, frame, action, flags) -> bytes``; default a :class:`LinkEncoder`
+            (random stream id, counter on every message, ``key`` for the MAC).
+        key: shared link key (hex text or bytes, >= 16 bytes), ``None`` = no MAC.
+        stream_id: fixed stream id (default random per run).
+    """
+
+    what = "UDP link"
+
+    def __init__(self, target: str, encode: Any = None, key: str | bytes | None = None,
+                 stream_id: int | None = None):
         self.host, self.port = parse_host_port(target)
         try:
             info = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)[0]
         except socket.gaierror as exc:
             raise OutputError(f"UDP target '{target}': cannot resolve host ({exc})") from None
         self._addr = info[4]
+        self._lock_fd = lock_target(f"{self._addr[0]}:{self._addr[1]}", self.what)
         self._sock = socket.socket(info[0], socket.SOCK_DGRAM)
+        self._init_encoder(encode, key, stream_id)
+
+    def _init_encoder(self, encode: Any, key: str | bytes | None, stream_id: int | None) -> None:
+        from ..errors import InputError
+        from ..grid.wire import LinkEncoder
+
+        self.encoder: LinkEncoder | None = None
+        if encode is None:
+            try:
+                self.encoder = LinkEncoder(key, stream_id)
+            except InputError as exc:
+                self.close()
+                raise OutputError(f"{self.what}: {exc}") from None
+            encode = self.encoder.encode
         self._encode = encode
         self.sent = 0
 
-    def _encoder(self) -> Any:
-        if self._encode is None:
-            from ..grid.wire import encode_message  # written by the grid concept; imported on first use
+    @property
+    def stream_id(self) -> int | None:
+        return None if self.encoder is None else self.encoder.stream_id
 
-            self._encode = encode_message
-        return self._encode
-
-    def send(self, grid: ObstacleGrid, counter: int, action: Action | None) -> None:
-        self.send_bytes(self._encoder()(grid, counter, action))
+    def send(self, grid: ObstacleGrid, frame: int, action: Action | None, flags: int = 0) -> None:
+        self.send_bytes(self._encode(grid, frame, action, flags))
 
     def send_bytes(self, payload: bytes) -> None:
         self._sock.sendto(payload, self._addr)
         self.sent += 1
 
     def close(self) -> None:
-        self._sock.close()
+        sock = getattr(self, "_sock", None)
+        if sock is not None:
+            sock.close()
+        if getattr(self, "_lock_fd", -1) >= 0:
+            os.close(self._lock_fd)
+            self._lock_fd = -1
 
 
 class SerialSink(UdpSink):
-    """Write each frame's packed grid message to a serial port (pyserial)."""
+    """Write each grid message to a serial port (pyserial; the port is opened exclusively)."""
 
-    def __init__(self, device: str, baudrate: int = 115200, encode: Any = None):
+    what = "serial link"
+
+    def __init__(self, device: str, baudrate: int = 115200, encode: Any = None, key: str | bytes | None = None,
+                 stream_id: int | None = None):
         serial = require("serial", "serial", "the serial grid output")
+        self._lock_fd = lock_target(device, self.what)
         try:
-            self._port = serial.Serial(device, baudrate=baudrate, timeout=0, write_timeout=0.5)
+            self._port = serial.Serial(device, baudrate=baudrate, timeout=0, write_timeout=0.5, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
+            os.close(self._lock_fd)
+            self._lock_fd = -1
             raise OutputError(f"cannot open serial port {device}: {exc}") from None
-        self._encode = encode
-        self.sent = 0
+        self._init_encoder(encode, key, stream_id)
 
     def send_bytes(self, payload: bytes) -> None:
         self._port.write(payload)
         self.sent += 1
 
     def close(self) -> None:
-        self._port.close()
+        port = getattr(self, "_port", None)
+        if port is not None:
+            port.close()
+        if getattr(self, "_lock_fd", -1) >= 0:
+            os.close(self._lock_fd)
+            self._lock_fd = -1
 
 
 class WindowSink:
@@ -282,8 +394,23 @@ def _all_blocked_like(grid: ObstacleGrid | None, rows: int, cols: int) -> Obstac
     return ObstacleGrid(np.ones(shape, bool))
 
 
+#: decision rules that are safe stops (``Decision.safe_stop`` and the run loop's watchdog)
+SAFE_STOP_RULES = frozenset({"fail_safe", "perception_lost"})
+
+
+def is_safe_stop(result: FrameResult) -> bool:
+    """Whether the link must send this frame as an all-blocked fail-safe STOP: the frame has an
+    error, no grid, no decision, or a safe-stop decision."""
+    d = result.decision
+    return bool(result.errors) or result.grid is None or d is None or d.rule in SAFE_STOP_RULES
+
+
+def _oserror_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
 class OutputsStage:
-    """Writes every configured output for each frame (pipeline group ``outputs``)."""
+    """Writes every configured output for each frame (pipeline group ``outputs``); see the module doc."""
 
     name = "outputs"
 
@@ -299,9 +426,15 @@ class OutputsStage:
         self.metadata: dict[str, Any] = {"run_id": f"{int(time.time() * 1e3):x}-{os.getpid()}", "source": ""}
         self.fps: float | None = None
         self.frames = 0
+        self.disabled: list[str] = []  # "jsonl: OSError: ..." for each output switched off
+        self.link_errors = 0
+        self.link_error: str | None = None  # the first link error
+        self.final_sent = False
         self._last_t: float | None = None
         self._last_grid: ObstacleGrid | None = None
-        self._lock = threading.RLock()
+        self._last_frame = 0
+        self._lock = threading.RLock()  # frame records and events (the log)
+        self._link_lock = threading.Lock()  # the link only: a stuck log never holds up a STOP
 
     @property
     def run_id(self) -> str:
@@ -324,17 +457,113 @@ class OutputsStage:
             self.fps = inst if self.fps is None else 0.9 * self.fps + 0.1 * inst
         self._last_t = now
 
+    # ------------------------------------------------------------------ the link
+
+    def _send(self, grid: ObstacleGrid, frame: int, action: Action | None, flags: int) -> bool:
+        """Send one link message; never raises. A closed socket disables the link."""
+        with self._link_lock:
+            link = self.link
+            if link is None:
+                return False
+            try:
+                link.send(grid, frame, action, flags)
+                return True
+            except Exception as exc:
+                self.link_errors += 1
+                if self.link_error is None:
+                    self.link_error = _oserror_text(exc)
+                if isinstance(exc, OSError) and exc.errno in (errno.EBADF, errno.ENOTSOCK):
+                    self.link = None
+                    self.disabled.append(f"link: {_oserror_text(exc)}")
+                    try:
+                        link.close()
+                    except Exception:
+                        pass
+                return False
+
+    def send_frame(self, result: FrameResult) -> bool:
+        """The link message of one frame (see :func:`is_safe_stop`); returns whether it went out."""
+        from ..grid.wire import FLAG_FAIL_SAFE
+
+        index = result.frame.index
+        self._last_frame = index
+        if is_safe_stop(result):
+            grid = _all_blocked_like(result.grid, *self.grid_shape)
+            return self._send(grid, index, Action.STOP, FLAG_FAIL_SAFE)
+        self._last_grid = result.grid
+        return self._send(result.grid, index, result.decision.action, 0)
+
+    def send_safe_stop(self, decision: Decision | None = None, counter: int | None = None) -> bool:
+        """An all-blocked fail-safe STOP (watchdog, a failed output); ``counter`` = frame index it refers to."""
+        from ..grid.wire import FLAG_FAIL_SAFE
+
+        frame = self._last_frame if counter is None else counter
+        return self._send(_all_blocked_like(self._last_grid, *self.grid_shape), frame, Action.STOP, FLAG_FAIL_SAFE)
+
+    def send_final_stop(self) -> bool:
+        """The last message of the stream: all-blocked STOP with ``FINAL`` (sent once; never raises)."""
+        from ..grid.wire import FLAG_FAIL_SAFE, FLAG_FINAL
+
+        if self.final_sent:
+            return False
+        self.final_sent = True
+        grid = _all_blocked_like(self._last_grid, *self.grid_shape)
+        return self._send(grid, self._last_frame, Action.STOP, FLAG_FAIL_SAFE | FLAG_FINAL)
+
+    # ------------------------------------------------------------------ failing outputs
+
+    def _disable(self, what: str, exc: BaseException) -> str:
+        """Switch an output off after an error; returns the error text recorded for the frame."""
+        text = f"{what}: {_oserror_text(exc)}"
+        self.disabled.append(text)
+        if what == "jsonl" and self.jsonl is not None:
+            sink, self.jsonl = self.jsonl, None
+            try:
+                sink.close()
+            except Exception:
+                pass
+        elif what == "video":
+            worker, self._video_worker = self._video_worker, None
+            if worker is not None:
+                threading.Thread(target=worker.close, args=(5.0,), daemon=True,
+                                 name="clearway-video-close").start()
+            self.video = None
+        try:
+            print(f"clearway: {text}; this output is disabled, guidance goes on", file=sys.stderr)
+        except Exception:  # stderr itself may be broken (a full disk behind a redirect)
+            pass
+        return text
+
+    def _write_log(self, record: dict[str, Any]) -> str | None:
+        """Write one log record; on failure disable the log and return the error text."""
+        if self.jsonl is None:
+            return None
+        try:
+            self.jsonl.write(record)
+        except Exception as exc:
+            return self._disable("jsonl", exc)
+        return None
+
+    # ------------------------------------------------------------------ per frame
+
     def __call__(self, result: FrameResult) -> None:
         from ..pipeline import timer
 
+        with timer(result, "outputs.link"):  # first: the controller hears about this frame before anything
+            self.send_frame(result)
         with self._lock:
             self._tick()
             self.frames += 1
             errors: list[str] = []
             if self._video_worker is not None:
                 with timer(result, "outputs.video"):
-                    self._video_worker.submit(result, self.fps)
-                errors.extend(self._video_worker.take_errors())
+                    try:
+                        self._video_worker.submit(result, self.fps)
+                        errors.extend(self._video_worker.take_errors())
+                    except Exception as exc:
+                        errors.append(self._disable("video", exc))
+                if errors and self._video_worker is not None:
+                    self._disable("video", OutputError(errors[0]))
             elif self.video is not None or (self.window is not None and self.window.enabled):
                 from .annotate import annotate
 
@@ -343,61 +572,61 @@ class OutputsStage:
                         image = annotate(result, self.fps, self.inset)
                     with timer(result, "outputs.video"):
                         if self.video is not None:
-                            self.video.write(image)
+                            try:
+                                self.video.write(image)
+                            except Exception as exc:
+                                errors.append(self._disable("video", exc))
                         if self.window is not None:
                             self.window.show(image)
                 except Exception as exc:  # the log must still get this frame's record
                     errors.append(f"video: {type(exc).__name__}: {exc}")
-            if self.link is not None and result.grid is not None:
-                self._last_grid = result.grid
-                with timer(result, "outputs.link"):
-                    try:
-                        action = None if result.decision is None else result.decision.action
-                        self.link.send(result.grid, result.frame.index, action)
-                    except Exception as exc:  # the log must still get this frame's record
-                        errors.append(f"grid link: {type(exc).__name__}: {exc}")
             if errors:
                 result.errors.extend(StageError(self.name, "OutputError", e) for e in errors)
             if self.jsonl is not None:
                 with timer(result, "outputs.jsonl"):
-                    self.jsonl.write(self.frame_record(result))
+                    failed = self._write_log(self.frame_record(result))
+                if failed:
+                    result.errors.append(StageError(self.name, "OutputError", failed))
+                    errors.append(failed)
+        if errors:  # a failed output is a fault on this frame: the controller gets a STOP for it
+            self.send_safe_stop()
 
     # ------------------------------------------------------------------ used by the run loop
 
     def write_event(self, kind: str, **fields: Any) -> dict[str, Any]:
-        """Log a non-frame record (``fail_safe``, ``recovered``, ``source_gap``, ``summary``, ...)."""
+        """Log a non-frame record (``fail_safe``, ``recovered``, ``source_gap``, ``summary``, ...); never raises."""
         record = self._base(kind)
         record.update(fields)
         with self._lock:
-            if self.jsonl is not None:
-                self.jsonl.write(record)
+            self._write_log(record)
         return record
 
-    def send_safe_stop(self, decision: Decision, counter: int) -> None:
-        """Tell the grid link to stop: every cell blocked, action STOP (used when perception is lost)."""
-        with self._lock:
-            if self.link is not None:
-                try:
-                    self.link.send(_all_blocked_like(self._last_grid, *self.grid_shape), counter, decision.action)
-                except Exception:
-                    pass
-
     def close(self) -> None:
-        """Finalise the video and close the log, link and window (idempotent)."""
+        """Send the final STOP, finalise the video, close the log, link and window (idempotent)."""
+        self.send_final_stop()
         with self._lock:
             if self._video_worker is not None:
                 worker, self._video_worker, self.video = self._video_worker, None, None
                 worker.close()
                 leftover = worker.take_errors()
-                if leftover and self.jsonl is not None:
-                    self.jsonl.write({**self._base("output_error"), "errors": leftover})
-            for sink in (self.video, self.jsonl, self.link, self.window):
+                if leftover:
+                    self._write_log({**self._base("output_error"), "errors": leftover})
+            if self.disabled:
+                self._write_log({**self._base("output_error"), "errors": list(self.disabled)})
+            for sink in (self.video, self.jsonl, self.window):
                 if sink is not None:
                     try:
                         sink.close()
                     except Exception:
                         pass
-            self.video = self.jsonl = self.link = self.window = None
+            self.video = self.jsonl = self.window = None
+        with self._link_lock:
+            link, self.link = self.link, None
+        if link is not None:
+            try:
+                link.close()
+            except Exception:
+                pass
 
 
 def check_config(config: Any) -> None:
@@ -411,6 +640,31 @@ def check_config(config: Any) -> None:
         parse_host_port(out.udp)
     if out.udp and out.serial:
         raise OutputError("choose one grid link: output.udp or output.serial, not both")
+    if out.udp or out.serial:
+        link_key(out)
+
+
+def link_key(out: Any) -> bytes | None:
+    """The link MAC key: ``output.link_key_file`` (hex text in a file), else ``$CLEARWAY_LINK_KEY``; else none."""
+    from ..errors import InputError
+    from ..grid.wire import parse_key
+
+    text, where = None, ""
+    if out.link_key_file:
+        path = Path(out.link_key_file).expanduser()
+        try:
+            text, where = path.read_text(encoding="ascii").strip(), f"output.link_key_file ({path})"
+        except (OSError, UnicodeDecodeError) as exc:
+            raise OutputError(f"cannot read output.link_key_file {path}: {getattr(exc, 'strerror', None) or exc}") \
+                from None
+    elif os.environ.get("CLEARWAY_LINK_KEY"):
+        text, where = os.environ["CLEARWAY_LINK_KEY"], "$CLEARWAY_LINK_KEY"
+    if text is None:
+        return None
+    try:
+        return parse_key(text)
+    except InputError as exc:
+        raise OutputError(f"{where}: {exc}") from None
 
 
 def build(config: Any) -> OutputsStage | None:
@@ -427,10 +681,11 @@ def build(config: Any) -> OutputsStage | None:
         jsonl = JsonlSink(out.jsonl) if out.jsonl else None
         sinks.append(jsonl)
         link: UdpSink | None = None
+        key = link_key(out)
         if out.udp:
-            link = UdpSink(out.udp)
+            link = UdpSink(out.udp, key=key, stream_id=out.link_stream_id)
         elif out.serial:
-            link = SerialSink(out.serial, out.baudrate)
+            link = SerialSink(out.serial, out.baudrate, key=key, stream_id=out.link_stream_id)
         window = None
         if out.show:
             if has_display():

@@ -6,16 +6,22 @@ Fail-safe behaviour:
   catches it) and the loop goes on;
 * a **watchdog** thread switches guidance to :meth:`Decision.safe_stop` (rule
   ``"perception_lost"``) when no fresh result arrived for ``pipeline.stale_after_s``
-  seconds (source stall, model hang). It logs a ``fail_safe`` record, sends an
-  all-blocked STOP grid message on the UDP/serial link, repeats that every
-  ``stale_after_s`` while stale, hands the safe stop to the pipeline's ``speech`` stage, and
-  logs ``recovered`` when results are fresh again.
+  seconds (source stall, model hang). It first sends an all-blocked STOP grid message
+  (``FAIL_SAFE`` flag) on the UDP/serial link and repeats it every
+  ``min(stale_after_s, REPEAT_S)`` seconds while stale (each repeat with a new message
+  counter), then logs a ``fail_safe`` record, hands the safe stop to the pipeline's
+  ``speech`` stage, and logs ``recovered`` when results are fresh again. Nothing it
+  calls can end it: an error while logging or speaking (a full disk) is swallowed and the
+  STOP repeats go on;
   For live sources a frame older than ``stale_after_s`` when its result is ready
   also gets the safe stop as its decision;
 * a source that raises, or a file that ends before its frame count (truncated),
   gives a ``source_error`` record and the run ends cleanly;
 * SIGINT / SIGTERM stop the loop after the current frame; the video is finalised,
-  the log gets its ``summary`` record and is closed. A second Ctrl-C aborts.
+  the log gets its ``summary`` record and is closed. A second Ctrl-C aborts;
+* on **every** exit of :meth:`Runner.run` (the end, ``max_frames``, a signal, a source
+  error, an exception) the link gets a final all-blocked STOP with the ``FINAL`` flag
+  before anything else is written, so a controller never keeps the last FORWARD.
 """
 
 from __future__ import annotations
@@ -34,6 +40,10 @@ import numpy as np
 from ..types import Decision, FrameResult
 from .outputs import OutputsStage
 from .sources import Source
+
+#: the watchdog repeats its STOP at least this often (seconds) so that a receiver with a
+#: 0.5 s link timeout always holds a fresh STOP during an outage
+REPEAT_S = 0.2
 
 
 @dataclass
@@ -128,7 +138,10 @@ class Runner:
 
     def _event(self, kind: str, **fields: Any) -> None:
         if self.outputs is not None:
-            self.outputs.write_event(kind, **fields)
+            try:
+                self.outputs.write_event(kind, **fields)
+            except Exception:  # write_event does not raise; belt and braces for the watchdog
+                pass
 
     def _on_source_event(self, event: dict[str, Any]) -> None:
         event = dict(event)
@@ -153,33 +166,39 @@ class Runner:
 
     def _watchdog(self) -> None:
         period = min(0.05, self.stale_after_s / 4)
+        repeat = min(self.stale_after_s, REPEAT_S)
         next_repeat = 0.0
         while not self._stop.wait(period):
-            now = time.monotonic()
-            with self._lock:
-                age = now - self._last_fresh
-                if age <= self.stale_after_s:
-                    continue
-                first = self._stale_since is None
-                if first:
-                    self._stale_since = self._last_fresh
-                    self._fail_safe_events += 1
-                elif now < next_repeat:
-                    continue
-                last_frame = self._last_frame
-            decision = Decision.safe_stop(f"perception lost: no fresh result for {age:.2f} s",
-                                          rule="perception_lost")
+            try:
+                next_repeat = self._watch(next_repeat, repeat)
+            except Exception:  # the watchdog never dies; the next tick tries again
+                next_repeat = 0.0
+
+    def _watch(self, next_repeat: float, repeat: float) -> float:
+        now = time.monotonic()
+        with self._lock:
+            age = now - self._last_fresh
+            if age <= self.stale_after_s:
+                return next_repeat
+            first = self._stale_since is None
             if first:
-                self._event("fail_safe", decision=decision.to_dict(), stale_s=round(age, 3), last_frame=last_frame)
-                self._speak(decision, age)
-                if self.on_fail_safe is not None:
-                    try:
-                        self.on_fail_safe(decision)
-                    except Exception:
-                        pass
-            if self.outputs is not None:
-                self.outputs.send_safe_stop(decision, max(last_frame, 0))
-            next_repeat = now + self.stale_after_s
+                self._stale_since = self._last_fresh
+                self._fail_safe_events += 1
+            elif now < next_repeat:
+                return next_repeat
+            last_frame = self._last_frame
+        decision = Decision.safe_stop(f"perception lost: no fresh result for {age:.2f} s", rule="perception_lost")
+        if self.outputs is not None:  # the link first: nothing below may delay the STOP
+            self.outputs.send_safe_stop(decision, max(last_frame, 0))
+        if first:
+            self._event("fail_safe", decision=decision.to_dict(), stale_s=round(age, 3), last_frame=last_frame)
+            self._speak(decision, age)
+            if self.on_fail_safe is not None:
+                try:
+                    self.on_fail_safe(decision)
+                except Exception:
+                    pass
+        return now + repeat
 
     def _speak(self, decision: Decision, age: float) -> None:
         """Hand the safe stop to the pipeline's speech stage(s), on the clock of the frames they saw."""
@@ -269,6 +288,8 @@ class Runner:
                     break
         finally:
             self._stop.set()
+            if self.outputs is not None:
+                self.outputs.send_final_stop()  # every exit path: the controller is told to stop first
             watchdog.join(timeout=1.0)
             bar.close()
             for sig, handler in old_handlers.items():
