@@ -178,3 +178,98 @@ def test_cli_list_info_verify_fetch(cache, tmp_path, monkeypatch):
     assert out.exit_code == 0 and "BSD-3-Clause" in out.output
     out = r.invoke(models_cli, ["info", "nope"])
     assert out.exit_code == 2 and "unknown model 'nope'" in out.output
+
+
+# --------------------------------------------------------------------------- issue #15 item 14
+
+
+class _NoLength(http.server.BaseHTTPRequestHandler):
+    """Sends part of a file without Content-Length, then closes: a silent truncation."""
+
+    body = b""
+
+    def do_GET(self):
+        self.send_response(200)
+        self.end_headers()
+        self.wfile.write(self.body)
+        self.wfile.flush()
+
+    def log_message(self, *args):
+        pass
+
+
+class _Endless(http.server.BaseHTTPRequestHandler):
+    """An endless body (no Content-Length): the fetch must stop at its size cap."""
+
+    sent = 0
+
+    def do_GET(self):
+        self.send_response(200)
+        self.end_headers()
+        chunk = b"\0" * 65536
+        try:
+            for _ in range(100000):  # bounded: 6.5 GB at most, the client gives up long before
+                self.wfile.write(chunk)
+                type(self).sent += len(chunk)
+        except OSError:
+            pass
+
+    def log_message(self, *args):
+        pass
+
+
+def _serve(handler):
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server, f"http://127.0.0.1:{server.server_address[1]}/m.onnx"
+
+
+def test_unpinned_download_is_refused_without_opt_in(cache, tmp_path):
+    """Item 14: an entry without a pinned sha256 kept a download truncated without Content-Length."""
+    model = shared_path("models", "FastestDet.onnx").read_bytes()
+    _NoLength.body = model[: len(model) // 3]
+    server, url = _serve(_NoLength)
+    try:
+        entry = replace(REGISTRY["yolov8n"], filename="m.onnx", urls=(url,), sha256=None, size=None)
+        with pytest.raises(ModelError, match="no pinned sha256.*--allow-unpinned"):
+            fetch(entry, progress=False)
+        assert not cache.exists() or list(cache.iterdir()) == []
+        # opted in: the truncated file is still refused, because it does not load as a model
+        with pytest.raises(ModelError, match="does not load"):
+            fetch(entry, progress=False, allow_unpinned=True)
+        assert list(cache.iterdir()) == []
+        _NoLength.body = model
+        path = fetch(entry, progress=False, allow_unpinned=True)
+        assert path.read_bytes() == model
+    finally:
+        server.shutdown()
+
+
+def test_endless_download_stops_at_the_size_cap(cache, tmp_path):
+    """Item 14: an endless body had no size cap (a probe wrote 67 GB)."""
+    _Endless.sent = 0
+    server, url = _serve(_Endless)
+    try:
+        entry = replace(REGISTRY["yolov8n"], filename="m.onnx", urls=(url,), sha256=None, size=None)
+        with pytest.raises(ModelError, match="more than 2.0 MB"):
+            fetch(entry, progress=False, allow_unpinned=True, max_bytes=2_000_000)
+        assert list(cache.iterdir()) == []
+        assert _Endless.sent < 50_000_000
+        pinned = replace(entry, sha256="0" * 64, size=1_000_000)  # a known size caps it just above that size
+        with pytest.raises(ModelError, match="more than 1.1 MB"):
+            fetch(pinned, progress=False)
+    finally:
+        server.shutdown()
+
+
+def test_cli_fetch_unpinned_needs_the_flag(cache, tmp_path, monkeypatch):
+    import clearway.models.registry as reg
+
+    src = shared_path("models", "FastestDet.onnx")
+    entry = replace(REGISTRY["yolov8n"], name="unpinned-test", filename="u.onnx", urls=(src.as_uri(),), sha256=None)
+    monkeypatch.setitem(reg.REGISTRY, "unpinned-test", entry)
+    r = CliRunner()
+    out = r.invoke(models_cli, ["fetch", "unpinned-test"])
+    assert out.exit_code == 2 and "--allow-unpinned" in out.output
+    out = r.invoke(models_cli, ["fetch", "unpinned-test", "--allow-unpinned"])
+    assert out.exit_code == 0 and "sha256 " + hashlib.sha256(src.read_bytes()).hexdigest() in out.output

@@ -61,13 +61,21 @@ def info_cmd(name_or_path: str, as_json: bool) -> None:
 @click.argument("name")
 @click.option("--url", default=None, help="download from this URL instead (http(s):// or file://)")
 @click.option("--force", is_flag=True, help="download even if a verified copy exists")
+@click.option("--allow-unpinned", is_flag=True,
+              help="download an entry without a pinned sha256 (it must still load as a model)")
+@click.option("--max-mb", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="size cap of the download in MB (default: 5 %% above the known size, else 2 GiB)")
 @handle_errors
-def fetch_cmd(name: str, url: str | None, force: bool) -> None:
-    from ..models import fetch, get_entry
+def fetch_cmd(name: str, url: str | None, force: bool, allow_unpinned: bool, max_mb: float | None) -> None:
+    from ..models import fetch, get_entry, sha256_of
 
     entry = get_entry(name)
-    path = fetch(entry, url=url, force=force)
-    click.echo(f"{path}" + ("" if entry.sha256 else "  (no pinned sha256: not verified)"))
+    path = fetch(entry, url=url, force=force, allow_unpinned=allow_unpinned,
+                 max_bytes=None if max_mb is None else int(max_mb * 1e6))
+    if entry.sha256:
+        click.echo(f"{path}")
+    else:
+        click.echo(f"{path}  (no pinned sha256: not verified; sha256 {sha256_of(path)} - pin it to verify it)")
 
 
 @command.command(name="verify", help="Check a model file against its registry sha256 (or --sha256) and that it loads.")

@@ -3,9 +3,17 @@
 * Cache folder: ``$CLEARWAY_CACHE`` or the platform user cache (``platformdirs``), sub-folder
   ``models``. Extra read-only folders to look in: ``$CLEARWAY_MODEL_PATH`` (``os.pathsep``
   separated), e.g. a folder of hand-copied weights on an offline device.
-* ``fetch`` streams the URL (``http(s)://`` or ``file://``) into ``<name>.part`` in the cache
+* ``fetch`` streams the URL (``http(s)://`` or ``file://``) into ``<stem>.part<suffix>`` in the cache
   folder with a tqdm progress bar, checks the sha256, then ``os.replace``-s it into place, so
   the final name only ever holds a complete, verified file; any failure removes the part file.
+* An entry without a pinned sha256 is refused unless the caller opts in
+  (``allow_unpinned=True``, ``clearway models fetch NAME --allow-unpinned``); an opted-in
+  download must still load as a model (ONNX / TF Lite parse: a silently truncated body
+  does not) and its sha256 is printed so that it can be pinned.
+* Every download has a size cap: ``max_bytes``, else 5 % (+ 64 KiB) above the entry's known
+  size, else :data:`DEFAULT_MAX_BYTES` (``$CLEARWAY_MAX_DOWNLOAD_MB`` overrides it). A
+  ``Content-Length`` above the cap is refused before reading; a body that grows past it is
+  cut off and discarded. A pinned size must match exactly.
 """
 
 from __future__ import annotations
@@ -21,6 +29,23 @@ from ..errors import ModelError
 from .registry import ModelEntry, get_entry
 
 CHUNK = 1 << 16
+#: the cap of a download whose size is not known (the largest registry model is ~100 MB)
+DEFAULT_MAX_BYTES = 2 << 30
+
+
+def download_cap(entry: ModelEntry, max_bytes: int | None = None) -> int:
+    """The size cap in bytes of a download of ``entry`` (see the module doc)."""
+    if max_bytes is not None:
+        return int(max_bytes)
+    if entry.size:
+        return int(entry.size * 1.05) + (64 << 10)
+    env = os.environ.get("CLEARWAY_MAX_DOWNLOAD_MB")
+    if env:
+        try:
+            return int(float(env) * 1e6)
+        except ValueError:
+            raise ModelError(f"$CLEARWAY_MAX_DOWNLOAD_MB must be a number of megabytes, got {env!r}") from None
+    return DEFAULT_MAX_BYTES
 
 
 def cache_dir() -> Path:
@@ -74,7 +99,8 @@ def _offline_message(entry: ModelEntry, url: str, dest: Path, why: object) -> st
 
 
 def fetch(name: str | ModelEntry, url: str | None = None, dest_dir: str | Path | None = None,
-          progress: bool = True, timeout: float = 30.0, force: bool = False) -> Path:
+          progress: bool = True, timeout: float = 30.0, force: bool = False, allow_unpinned: bool = False,
+          max_bytes: int | None = None) -> Path:
     """Download a registry model into the cache and verify it; returns the final path.
 
     Args:
@@ -83,8 +109,14 @@ def fetch(name: str | ModelEntry, url: str | None = None, dest_dir: str | Path |
         dest_dir: target folder (default :func:`cache_dir`).
         progress: show a tqdm progress bar (on stderr).
         force: download even when a verified copy is already there.
+        allow_unpinned: download an entry that has no pinned sha256 (it must still load as a model).
+        max_bytes: size cap in bytes (default :func:`download_cap`).
     """
     entry = get_entry(name) if isinstance(name, str) else name
+    if not entry.sha256 and not allow_unpinned:
+        raise ModelError(f"model '{entry.name}' has no pinned sha256, so its download cannot be verified; to "
+                         f"download it anyway run `clearway models fetch {entry.name} --allow-unpinned` "
+                         "(fetch(..., allow_unpinned=True)) and pin the sha256 it prints")
     dest_dir = Path(dest_dir) if dest_dir else cache_dir()
     dest = dest_dir / entry.filename
     if dest.is_file() and not force:
@@ -103,7 +135,7 @@ def fetch(name: str | ModelEntry, url: str | None = None, dest_dir: str | Path |
     errors = []
     for u in urls:
         try:
-            return _download(u, dest, entry, progress, timeout)
+            return _download(u, dest, entry, progress, timeout, download_cap(entry, max_bytes))
         except ModelError:
             raise
         except (urllib.error.URLError, OSError, TimeoutError) as exc:
@@ -112,14 +144,32 @@ def fetch(name: str | ModelEntry, url: str | None = None, dest_dir: str | Path |
     raise ModelError(_offline_message(entry, u, dest, why))
 
 
-def _download(url: str, dest: Path, entry: ModelEntry, progress: bool, timeout: float) -> Path:
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def _check_loads(path: Path, entry: ModelEntry, url: str) -> None:
+    """An unpinned download must parse as a model (catches a body truncated without Content-Length)."""
+    from ..runtime import open_session
+
+    try:
+        open_session(path)
+    except Exception as exc:
+        raise ModelError(f"download of '{entry.name}' from {url} does not load as a model ({exc}); it is not "
+                         "pinned by a sha256, so it was discarded (truncated or not a model)") from None
+
+
+def _download(url: str, dest: Path, entry: ModelEntry, progress: bool, timeout: float, cap: int) -> Path:
     from tqdm import tqdm
 
-    part = dest.with_name(dest.name + ".part")
+    part = dest.with_name(f"{dest.stem}.part{dest.suffix}")  # keeps the suffix: the load check needs it
     h = hashlib.sha256()
     try:
         with urllib.request.urlopen(url, timeout=timeout) as resp, open(part, "wb") as out:
             total = resp.headers.get("Content-Length")
+            if total and total.isdigit() and int(total) > cap:
+                raise ModelError(f"download of '{entry.name}' from {url} is {_mb(int(total))}, more than the "
+                                 f"{_mb(cap)} cap; nothing was downloaded")
             total = int(total) if total and total.isdigit() else entry.size
             with tqdm(total=total, unit="B", unit_scale=True, desc=entry.filename, disable=not progress,
                       leave=False) as bar:
@@ -133,6 +183,9 @@ def _download(url: str, dest: Path, entry: ModelEntry, progress: bool, timeout: 
                                          "again") from None
                     if not chunk:
                         break
+                    if got + len(chunk) > cap:
+                        raise ModelError(f"download of '{entry.name}' from {url} sent more than {_mb(cap)} "
+                                         "(its size cap); it was cut off and discarded")
                     out.write(chunk)
                     h.update(chunk)
                     got += len(chunk)
@@ -140,7 +193,12 @@ def _download(url: str, dest: Path, entry: ModelEntry, progress: bool, timeout: 
             if total and got < total:
                 raise ModelError(f"download of '{entry.name}' from {url} was interrupted: got {got} of {total} "
                                  f"bytes; nothing was kept, run the fetch again")
+        if entry.size and got != entry.size and entry.sha256:
+            raise ModelError(f"download of '{entry.name}' from {url} is {got} bytes, expected {entry.size}; "
+                             "nothing was kept")
         digest = h.hexdigest()
+        if not entry.sha256:
+            _check_loads(part, entry, url)
         if entry.sha256 and digest != entry.sha256.lower():
             raise ModelError(f"checksum mismatch for '{entry.name}' downloaded from {url}: sha256 is {digest}, "
                              f"expected {entry.sha256}; the file was discarded")
