@@ -273,3 +273,22 @@ def test_cli_fetch_unpinned_needs_the_flag(cache, tmp_path, monkeypatch):
     assert out.exit_code == 2 and "--allow-unpinned" in out.output
     out = r.invoke(models_cli, ["fetch", "unpinned-test", "--allow-unpinned"])
     assert out.exit_code == 0 and "sha256 " + hashlib.sha256(src.read_bytes()).hexdigest() in out.output
+
+
+def test_unpinned_pt_checkpoint_must_be_a_whole_zip(cache, tmp_path):
+    import zipfile
+
+    whole = tmp_path / "w.pt"
+    with zipfile.ZipFile(whole, "w") as zf:
+        zf.writestr("archive/data/0", bytes(range(256)) * 400)
+    data = whole.read_bytes()
+    _NoLength.body = data[: len(data) // 2]
+    server, url = _serve(_NoLength)
+    try:
+        entry = replace(REGISTRY["yolov8n"], filename="m.pt", urls=(url,), sha256=None, size=None)
+        with pytest.raises(ModelError, match="does not load"):
+            fetch(entry, progress=False, allow_unpinned=True)
+        _NoLength.body = data
+        assert fetch(entry, progress=False, allow_unpinned=True).read_bytes() == data
+    finally:
+        server.shutdown()

@@ -150,10 +150,18 @@ def _mb(n: int) -> str:
 
 def _check_loads(path: Path, entry: ModelEntry, url: str) -> None:
     """An unpinned download must parse as a model (catches a body truncated without Content-Length)."""
+    import zipfile
+
     from ..runtime import open_session
 
     try:
-        open_session(path)
+        if path.suffix == ".pt":  # a PyTorch checkpoint is a zip archive: its directory and CRCs must check
+            with zipfile.ZipFile(path) as zf:
+                bad = zf.testzip()
+            if bad is not None:
+                raise ModelError(f"member {bad} fails its CRC")
+        else:
+            open_session(path)
     except Exception as exc:
         raise ModelError(f"download of '{entry.name}' from {url} does not load as a model ({exc}); it is not "
                          "pinned by a sha256, so it was discarded (truncated or not a model)") from None
