@@ -215,7 +215,7 @@ def test_stale_message_is_dropped_not_spoken_late():
     dropped = []
     w = SpeechWorker(backend, stale_after_s=1.0, clock=lambda: clock[0], on_drop=lambda u, why: dropped.append(why))
     with w._cond:  # hold the worker so that the message ages in the slot
-        w._slot = (Utterance("old"), 0.0)
+        w._slot = (Utterance("old"), 0.0, None)
         clock[0] = 2.0
         w._cond.notify()
     w.wait_idle(2)
@@ -334,3 +334,62 @@ class _FakeDetector:
 
 def build_fake_detector(config):
     return _FakeDetector()
+
+
+# --------------------------------------------------------------------------- issue #15 item 15
+
+
+def test_drop_history_is_bounded_under_a_slow_backend():
+    """Item 15: with a slow backend the dropped list grew by ~1,700 entries a minute, without end."""
+    backend = SlowBackend(delay=0.5)
+    w = SpeechWorker(backend)
+    for i in range(3000):  # ~100 s of 30 fps frames, every one a new message
+        w.submit(Utterance(f"message {i}"))
+    w.close(timeout=2)
+    assert len(w.dropped) <= 100 and len(w.spoken) <= 100
+    assert w.dropped[-1] == ("message 2998", "superseded")  # the newest kept
+    assert w.drop_counts["superseded"] >= 2990  # every drop still counted
+
+
+def _frame(i, action, message):
+    return FrameResult(Frame(np.zeros((8, 8, 3), np.uint8), index=i, timestamp=i / 30),
+                       decision=Decision(action, message))
+
+
+def test_message_of_a_decision_that_moved_on_is_not_spoken():
+    """Item 15: "Path clear." was spoken after the decision had already changed to "Turn left"."""
+    backend = SlowBackend(delay=0.3)
+    stage = SpeechStage(VoicePolicy(repeat_delay_s=0.0, similarity_threshold=1.01), SpeechWorker(backend))
+    stage(_frame(0, Action.FORWARD, "Path clear."))  # being synthesised for 0.3 s
+    assert backend.started.wait(5)
+    stage(_frame(1, Action.TURN_LEFT, "Turn left."))  # the decision moves on meanwhile
+    stage.worker.wait_idle(5)
+    stage.close()
+    assert stage.worker.spoken == ["Turn left."]
+    assert ("Path clear.", "outdated") in stage.worker.dropped
+
+
+def test_held_back_decision_still_outdates_the_waiting_message():
+    """The decision can move without a new utterance (a policy that announces only once it held):
+    the worker is told the current decision and drops what belongs to an older one."""
+    backend = SlowBackend(delay=0.3)
+    stage = SpeechStage(VoicePolicy(repeat_delay_s=0.0, similarity_threshold=1.01), SpeechWorker(backend))
+    stage(_frame(0, Action.FORWARD, "Person ahead."))  # in synthesis
+    assert backend.started.wait(5)
+    stage(_frame(1, Action.FORWARD, "Path clear."))  # waits in the slot
+    stage.worker.current(Action.TURN_LEFT)  # the decision moved on, nothing new to say yet
+    stage.worker.wait_idle(5)
+    stage.close()
+    assert "Path clear." not in backend.calls and stage.worker.spoken == []
+    assert ("Path clear.", "outdated") in stage.worker.dropped and ("Person ahead.", "outdated") in stage.worker.dropped
+
+
+def test_stage_marks_the_current_decision_every_frame():
+    backend = SlowBackend(delay=0.0)
+    stage = SpeechStage(VoicePolicy(repeat_delay_s=0.0, similarity_threshold=1.01), SpeechWorker(backend))
+    for i, (action, text) in enumerate([(Action.FORWARD, "Path clear."), (Action.TURN_LEFT, "Turn left.")]):
+        stage(FrameResult(Frame(np.zeros((8, 8, 3), np.uint8), index=i, timestamp=i),
+                          decision=Decision(action, text)))
+        stage.worker.wait_idle(5)
+    stage.close()
+    assert stage.worker.spoken == ["Path clear.", "Turn left."]

@@ -30,10 +30,11 @@ class SpeechStage:
         decision = result.decision
         if decision is None:
             return
+        self.worker.current(decision.action)  # a message of an older decision is no longer spoken
         with self._lock:
             utt = self.policy.offer(decision.message, decision.severity, now=result.frame.timestamp)
         if utt is not None:
-            self.worker.submit(utt)
+            self.worker.submit(utt, key=decision.action)
             result.extras["speech"] = {"say": utt.text, "interrupt": utt.interrupt,
                                        "backend": self.worker.backend.name}
 

@@ -7,6 +7,15 @@ a :class:`WavSink`, and optionally plays it with the first of ``aplay``, ``papla
 ``ffplay`` found (``ffplay`` for MP3). An utterance older than ``stale_after_s`` when
 the thread gets to it is dropped, never spoken late. An interrupting utterance
 (CRITICAL) stops the playback in progress at once.
+
+No stale message after the decision moved: ``submit(utt, key=decision.action)`` tags an
+utterance with the decision it announces and ``current(key)`` (the speech stage calls it on
+every frame) says which decision holds now. An utterance whose key is no longer current is
+dropped (``"outdated"``) when the thread takes it and again after synthesis, just before
+it is played.
+
+Bounded history: ``spoken``, ``dropped`` and ``errors`` keep the last ``history`` entries
+(100); ``spoken_count``, ``drop_counts`` (per reason) and ``error_count`` count them all.
 """
 
 from __future__ import annotations
@@ -18,8 +27,10 @@ import subprocess
 import threading
 import time
 import wave
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +39,9 @@ from .backends import SpeechBackend
 from .policy import Utterance
 
 log = logging.getLogger("clearway.speech")
+
+HISTORY = 100
+_UNSET = object()
 
 PLAYERS = {"wav": ("aplay", "paplay", "ffplay"), "mp3": ("ffplay", "mpg123")}
 
@@ -121,7 +135,8 @@ class SpeechWorker:
 
     def __init__(self, backend: SpeechBackend, *, play: bool = False, player: str | None = None,
                  sink: WavSink | None = None, stale_after_s: float = 1.5,
-                 on_drop: Callable[[Utterance, str], None] | None = None, clock: Callable[[], float] = time.monotonic):
+                 on_drop: Callable[[Utterance, str], None] | None = None, clock: Callable[[], float] = time.monotonic,
+                 history: int = HISTORY):
         self.backend = backend
         self.sink = sink
         self.stale_after_s = stale_after_s
@@ -130,10 +145,15 @@ class SpeechWorker:
         self.player = find_player(backend.format, player) if play else None
         if play and self.player is None and backend.format != "none":
             log.warning("speech.play is on but no audio player (aplay, paplay, ffplay) is installed")
+        self.history = max(1, int(history))
         self.spoken: list[str] = []
         self.dropped: list[tuple[str, str]] = []
         self.errors: list[str] = []
-        self._slot: tuple[Utterance, float] | None = None
+        self.spoken_count = 0
+        self.drop_counts: Counter[str] = Counter()
+        self.error_count = 0
+        self._current: Any = _UNSET
+        self._slot: tuple[Utterance, float, Any] | None = None
         self._cond = threading.Condition()
         self._closed = False
         self._busy = False
@@ -141,20 +161,40 @@ class SpeechWorker:
         self._thread = threading.Thread(target=self._loop, name="clearway-speech", daemon=True)
         self._thread.start()
 
-    def submit(self, utterance: Utterance) -> None:
-        """Hand over an utterance; returns at once. A waiting older one is dropped."""
+    def submit(self, utterance: Utterance, key: Any = None) -> None:
+        """Hand over an utterance; returns at once. A waiting older one is dropped.
+
+        ``key`` names the decision it announces (e.g. the action); ``None`` = never outdated.
+        """
         with self._cond:
             if self._closed:
                 return
             if self._slot is not None:
                 self._drop(self._slot[0], "superseded")
-            self._slot = (utterance, self.clock())
+            if key is not None:
+                self._current = key
+            self._slot = (utterance, self.clock(), key)
             if utterance.interrupt:
                 self._stop_playback()
             self._cond.notify()
 
+    def current(self, key: Any) -> None:
+        """The decision that holds now; a waiting or synthesised utterance of another one is not spoken."""
+        with self._cond:
+            self._current = key
+
+    def _outdated(self, key: Any) -> bool:
+        with self._cond:
+            return key is not None and self._current is not _UNSET and key != self._current
+
+    def _keep(self, items: list, item: Any) -> None:
+        items.append(item)
+        if len(items) > self.history:
+            del items[: len(items) - self.history]
+
     def _drop(self, utt: Utterance, why: str) -> None:
-        self.dropped.append((utt.text, why))
+        self._keep(self.dropped, (utt.text, why))
+        self.drop_counts[why] += 1
         if self.on_drop is not None:
             try:
                 self.on_drop(utt, why)
@@ -187,12 +227,15 @@ class SpeechWorker:
                     self._cond.wait()
                 if self._slot is None:
                     return
-                utt, submitted = self._slot
+                utt, submitted, key = self._slot
                 self._slot = None
                 self._busy = True
             try:
                 if self.clock() - submitted > self.stale_after_s:
                     self._drop(utt, "stale")
+                    continue
+                if self._outdated(key):
+                    self._drop(utt, "outdated")
                     continue
                 audio = self.backend.synthesize(utt.text)
                 with self._cond:
@@ -200,13 +243,18 @@ class SpeechWorker:
                 if newer:  # a critical message arrived while we synthesised: do not say the old one
                     self._drop(utt, "interrupted")
                     continue
-                self.spoken.append(utt.text)
+                if self._outdated(key):  # the decision moved on while we synthesised
+                    self._drop(utt, "outdated")
+                    continue
+                self._keep(self.spoken, utt.text)
+                self.spoken_count += 1
                 if self.sink is not None:
                     self.sink.add(audio, self.backend.format)
                 if self.player is not None and audio:
                     self._play(audio)
             except Exception as exc:  # a failing backend must never stop the worker
-                self.errors.append(f"{type(exc).__name__}: {exc}")
+                self._keep(self.errors, f"{type(exc).__name__}: {exc}")
+                self.error_count += 1
                 log.warning("speech synthesis failed: %s", exc)
             finally:
                 with self._cond:
@@ -217,7 +265,8 @@ class SpeechWorker:
             proc = subprocess.Popen(self.player, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL)
         except OSError as exc:
-            self.errors.append(f"player: {exc}")
+            self._keep(self.errors, f"player: {exc}")
+            self.error_count += 1
             return
         self._playing = proc
         try:
