@@ -276,9 +276,13 @@ class Runner:
                     timings.setdefault(key, collections.deque(maxlen=10000)).append(ms)
                 if self.on_result is not None:
                     self.on_result(result)
-                bar.update(1)
-                if frames % 10 == 0:
-                    bar.set_postfix(fps=f"{frames / max(time.monotonic() - t0, 1e-9):.1f}")
+                if not bar.disable:
+                    try:  # the progress bar writes to stderr: a full disk behind it must not end guidance
+                        bar.update(1)
+                        if frames % 10 == 0:
+                            bar.set_postfix(fps=f"{frames / max(time.monotonic() - t0, 1e-9):.1f}")
+                    except OSError:
+                        bar.disable = True
                 if self.max_frames is not None and frames >= self.max_frames:
                     self._stopped_by = "max_frames"
                     break
@@ -291,7 +295,10 @@ class Runner:
             if self.outputs is not None:
                 self.outputs.send_final_stop()  # every exit path: the controller is told to stop first
             watchdog.join(timeout=1.0)
-            bar.close()
+            try:
+                bar.close()
+            except OSError:
+                pass
             for sig, handler in old_handlers.items():
                 signal.signal(sig, handler)
             self.pipeline.groups["outputs"].remove(freshness)
