@@ -203,6 +203,9 @@ def summarise(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, Any]:
                       "max": round(rss.max(), 1), "median": round(float(np.median(rss)), 1)}
     slope = _slope_per_hour(t, rss)
     out["rss_slope_mib_per_h"] = None if slope is None else round(slope, 2)
+    half = t >= (t[0] + t[-1]) / 2
+    slope = _slope_per_hour(t[half], rss[half])
+    out["rss_slope_second_half_mib_per_h"] = None if slope is None else round(slope, 2)
     for key in ("threads_py", "threads_os", "fds"):
         vals = [s[key] for s in after if s.get(key) is not None]
         if vals:
