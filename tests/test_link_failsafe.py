@@ -3,6 +3,7 @@ watchdog with fresh counters, on every exit path; failing outputs are disabled, 
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -12,13 +13,14 @@ import threading
 import time
 from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pytest
 
 from clearway.config import load_config
 from clearway.errors import OutputError
 from clearway.grid import wire
-from clearway.io.outputs import JsonlSink, OutputsStage, UdpSink
+from clearway.io.outputs import JsonlSink, OutputsStage, UdpSink, record_schema
 from clearway.io.runner import Runner, run
 from clearway.pipeline import Pipeline
 from clearway.types import Action, Detections
@@ -82,7 +84,7 @@ def test_failing_detector_sends_stop_on_every_failing_frame(tmp_path):
 
     from clearway.grid.stage import build as build_grid_stage
 
-    outputs = OutputsStage(link=UdpSink(rx.target), grid_shape=(6, 8))
+    outputs = OutputsStage(link=UdpSink(rx.target), jsonl=JsonlSink(tmp_path / "o.jsonl"), grid_shape=(6, 8))
     pipe = Pipeline([FailFrom()], [build_grid_stage(cfg)], [], [outputs], config=cfg)  # the real grid stage
     run(path, cfg, pipeline=pipe)
     msgs = rx.close()
@@ -93,6 +95,15 @@ def test_failing_detector_sends_stop_on_every_failing_frame(tmp_path):
         m = by_frame[f]
         assert m.decision is Action.STOP and m.fail_safe and m.occupancy.all()
     assert msgs[-1].decision is Action.STOP and msgs[-1].final
+    # frames 0-2: a grid and no decision (no reasoning stage): the grid goes out as it is, decision none
+    assert all(by_frame[f].decision is None and not by_frame[f].fail_safe for f in range(3))
+    # the log says when and why the link went to fail-safe frames
+    recs = [json.loads(line) for line in (tmp_path / "o.jsonl").read_text().splitlines()]
+    for r in recs:
+        jsonschema.validate(r, record_schema())
+    fs = [r for r in recs if r["kind"] == "fail_safe"]
+    assert len(fs) == 1 and fs[0]["cause"] == "frame_error" and fs[0]["last_frame"] == 3
+    assert "detector: RuntimeError: model died" in fs[0]["errors"][0]
 
 
 def test_final_stop_on_normal_end(tmp_path):
@@ -270,9 +281,10 @@ def test_second_cli_run_on_same_outputs_is_refused(tmp_path):
            "--no-progress"]
     first = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120  # a loaded machine starts slowly
         while time.monotonic() < deadline and not (out.exists() and out.read_text().count('"kind":"frame"') >= 2):
             time.sleep(0.02)
+        assert first.poll() is None, "the first run ended before the second one started"
         second = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
         assert second.returncode != 0 and "in use by another" in second.stderr + second.stdout
         assert "Traceback" not in second.stderr
@@ -280,8 +292,6 @@ def test_second_cli_run_on_same_outputs_is_refused(tmp_path):
         first.send_signal(signal.SIGTERM)
         first.communicate(timeout=30)
     lines = out.read_text().splitlines()
-    import json
-
     recs = [json.loads(line) for line in lines]  # no corrupt line
     assert [r["kind"] for r in recs].count("summary") == 1
 
@@ -295,5 +305,5 @@ def test_failing_frames_sent_stop_grid_shape(tmp_path):
     run(write_avi(tmp_path / "v.avi", 3), cfg, pipeline=pipe)
     msgs = rx.close()
     assert all((m.rows, m.cols) == (3, 4) for m in msgs)
-    assert all(m.decision is Action.STOP and m.occupancy.all() for m in msgs)  # no grid, no decision: STOP
+    assert all(m.decision is Action.STOP and m.occupancy.all() for m in msgs)  # no grid: STOP
     assert np.asarray([m.frame for m in msgs if not m.final]).tolist() == [0, 1, 2]

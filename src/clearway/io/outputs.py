@@ -19,8 +19,9 @@ The stage is thread-safe: the run loop's watchdog writes events from its own thr
 Fail-safe rules (issue #15):
 
 * **every frame sends a link message**, and it is an all-blocked ``STOP`` with the
-  ``FAIL_SAFE`` flag whenever the frame has an error, no grid, no decision or a safe-stop
-  decision; the link is written first, before the video and the log;
+  ``FAIL_SAFE`` flag whenever the frame has an error, no grid or a safe-stop decision (the
+  first such frame logs a ``fail_safe`` record with its ``cause``, the next good one
+  ``recovered``); the link is written first, before the video and the log;
 * ``close`` sends a final all-blocked ``STOP`` with the ``FINAL`` flag (once), whatever
   ended the run;
 * a failing output (a full disk, an unwritable file, an encoder error) is recorded (an
@@ -400,9 +401,11 @@ SAFE_STOP_RULES = frozenset({"fail_safe", "perception_lost"})
 
 def is_safe_stop(result: FrameResult) -> bool:
     """Whether the link must send this frame as an all-blocked fail-safe STOP: the frame has an
-    error, no grid, no decision, or a safe-stop decision."""
+    error, no grid, or a safe-stop decision. (A grid without a decision, from a pipeline without
+    reasoning, goes out as it is with decision code 0: the receiver decides from the cells; a
+    pipeline with reasoning that made no decision already has the safe stop.)"""
     d = result.decision
-    return bool(result.errors) or result.grid is None or d is None or d.rule in SAFE_STOP_RULES
+    return bool(result.errors) or result.grid is None or (d is not None and d.rule in SAFE_STOP_RULES)
 
 
 def _oserror_text(exc: BaseException) -> str:
@@ -430,6 +433,7 @@ class OutputsStage:
         self.link_errors = 0
         self.link_error: str | None = None  # the first link error
         self.final_sent = False
+        self._safe_since: tuple[int, float] | None = None  # frame and time the link went to fail-safe frames
         self._last_t: float | None = None
         self._last_grid: ObstacleGrid | None = None
         self._last_frame = 0
@@ -491,7 +495,27 @@ class OutputsStage:
             grid = _all_blocked_like(result.grid, *self.grid_shape)
             return self._send(grid, index, Action.STOP, FLAG_FAIL_SAFE)
         self._last_grid = result.grid
-        return self._send(result.grid, index, result.decision.action, 0)
+        return self._send(result.grid, index, None if result.decision is None else result.decision.action, 0)
+
+    def _link_state(self, result: FrameResult) -> None:
+        """Log the link's switch to fail-safe frames (``fail_safe``, with its cause) and back (``recovered``)."""
+        if self.link is None:
+            return
+        if is_safe_stop(result):
+            if self._safe_since is None:
+                self._safe_since = (result.frame.index, time.monotonic())
+                d = result.decision
+                cause = ("frame_error" if result.errors else "no_grid" if result.grid is None
+                         else f"safe_stop:{d.rule if d is not None else ''}")
+                decision = d if d is not None and d.action is Action.STOP else Decision.safe_stop(cause)
+                self._write_log({**self._base("fail_safe"), "decision": decision.to_dict(), "stale_s": 0.0,
+                                 "last_frame": result.frame.index, "cause": cause,
+                                 "errors": [f"{e.stage}: {e.error_type}: {e.message}" for e in result.errors]})
+        elif self._safe_since is not None:
+            _, since = self._safe_since
+            self._safe_since = None
+            self._write_log({**self._base("recovered"), "frame": result.frame.index,
+                             "lost_s": round(time.monotonic() - since, 3)})
 
     def send_safe_stop(self, decision: Decision | None = None, counter: int | None = None) -> bool:
         """An all-blocked fail-safe STOP (watchdog, a failed output); ``counter`` = frame index it refers to."""
@@ -582,6 +606,7 @@ class OutputsStage:
                     errors.append(f"video: {type(exc).__name__}: {exc}")
             if errors:
                 result.errors.extend(StageError(self.name, "OutputError", e) for e in errors)
+            self._link_state(result)
             if self.jsonl is not None:
                 with timer(result, "outputs.jsonl"):
                     failed = self._write_log(self.frame_record(result))
