@@ -189,8 +189,11 @@ def test_full_disk_during_a_stall_keeps_the_watchdog_sending_stop(tmp_path):
     cfg = load_config(overrides={"source": {"target_width": None}})
     rx = Receiver()
     path = write_avi(tmp_path / "v.avi", 5)
-    pipe = link_pipeline(cfg, rx, tmp_path)
-    outputs = pipe.groups["outputs"][0]
+    from clearway.io.outputs import VideoSink
+
+    outputs = OutputsStage(jsonl=JsonlSink(tmp_path / "o.jsonl"), link=UdpSink(rx.target),
+                           video=VideoSink(tmp_path / "o.mp4"), grid_shape=(6, 8))
+    pipe = Pipeline([], [build_grid(cfg)], [build_decide(cfg)], [outputs], config=cfg)
 
     class DiskFillsThenStall:
         name = "stall"
@@ -208,6 +211,9 @@ def test_full_disk_during_a_stall_keeps_the_watchdog_sending_stop(tmp_path):
     assert len(stall_stops) >= 5  # repeated every 0.1 s through the 1 s stall
     assert summary.frames == 5  # the run went on without its log
     assert msgs[-1].final and msgs[-1].decision is Action.STOP
+    from test_io_run import video_info
+
+    assert video_info(tmp_path / "o.mp4")[0] == 5  # the MP4 was finalised and plays
 
 
 def test_failing_output_is_recorded_and_disabled(tmp_path):

@@ -81,7 +81,7 @@ def _flock(fd: int, what: str, path: object) -> None:
         os.close(fd)
         if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
             raise OutputError(f"{what} output {path} is in use by another clearway run (locked); "
-                              "choose another path or stop the other run") from None
+                              "choose another path or target, or stop the other run") from None
         raise OutputError(f"cannot lock {what} output {path}: {exc.strerror or exc}") from None
 
 
