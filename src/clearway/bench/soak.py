@@ -206,6 +206,12 @@ def summarise(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, Any]:
     half = t >= (t[0] + t[-1]) / 2
     slope = _slope_per_hour(t[half], rss[half])
     out["rss_slope_second_half_mib_per_h"] = None if slope is None else round(slope, 2)
+    traced = [s["py_traced_mib"] for s in after if s.get("py_traced_mib") is not None]
+    if len(traced) >= 3:
+        out["py_traced_mib"] = {"first": traced[0], "last": traced[-1], "max": max(traced)}
+        slope = _slope_per_hour(np.array([s["t_s"] for s in after if s.get("py_traced_mib") is not None], float),
+                                np.array(traced, float))
+        out["py_traced_slope_mib_per_h"] = None if slope is None else round(slope, 2)
     for key in ("threads_py", "threads_os", "fds"):
         vals = [s[key] for s in after if s.get(key) is not None]
         if vals:
@@ -215,8 +221,19 @@ def summarise(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, Any]:
 
 def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: str | Path = "soak",
              faults: bool = False, fault_every_s: float = 20.0, stall_s: float = 3.0, error_s: float = 2.0,
-             sample_s: float = 10.0, overrides: list[str] | None = None, progress: bool = True) -> dict[str, Any]:
-    """Run the soak (see the module doc); returns the summary also written to ``out_dir/soak.json``."""
+             sample_s: float = 10.0, overrides: list[str] | None = None, progress: bool = True,
+             trace: bool = False) -> dict[str, Any]:
+    """Run the soak (see the module doc); returns the summary also written to ``out_dir/soak.json``.
+
+    ``trace``: also follow Python allocations (``tracemalloc``): ``py_traced_mib`` per sample and
+    the 10 source lines whose allocations grew most between the end of the warm-up and the end,
+    to tell a Python-level leak from native growth (allocator, MP4 index).
+    """
+    import tracemalloc
+
+    if trace:
+        tracemalloc.start(1)
+    snaps: dict[str, Any] = {}
     from ..config import load_config
     from ..io.outputs import JsonlSink, OutputsStage
     from ..io.runner import Runner
@@ -248,6 +265,7 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
     stop = threading.Event()
     t0 = time.monotonic()
     end = t0 + minutes * 60.0
+    warmup_s = min(max(60.0, 0.1 * minutes * 60.0), 0.5 * minutes * 60.0)
 
     def on_result(_result: Any) -> None:
         state.frames += 1
@@ -259,7 +277,10 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
         state.samples.append({"t_s": round(time.monotonic() - t0, 2), "frames": state.frames,
                               "rss_mib": round(st.get("VmRSS", 0) / 1024, 2), "threads_py": threading.active_count(),
                               "threads_os": st.get("Threads"), "fds": st.get("fds"), "datagrams": rx.count,
-                              "loops": reader.loops})
+                              "loops": reader.loops,
+                              "py_traced_mib": round(tracemalloc.get_traced_memory()[0] / 2**20, 2) if trace else None})
+        if trace and "warm" not in snaps and time.monotonic() - t0 >= warmup_s:
+            snaps["warm"] = tracemalloc.take_snapshot()
         if progress:
             s = state.samples[-1]
             print(f"soak {s['t_s']:8.1f} s  frames {s['frames']:7d}  rss {s['rss_mib']:7.1f} MiB  "
@@ -342,6 +363,14 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
         pipe.close()
         rx.close()
     wall = time.monotonic() - t0
+    growth: list[str] = []
+    if trace:
+        if "warm" in snaps:
+            stats = tracemalloc.take_snapshot().compare_to(snaps["warm"], "lineno")
+            stats = sorted((st for st in stats if st.size_diff > 0), key=lambda st: -st.size_diff)
+            growth = [f"{st.size_diff / 1024:+.1f} KiB ({st.count_diff:+d} blocks) {st.traceback[0]}"
+                      for st in stats[:10]]
+        tracemalloc.stop()
     for f in state.faults:
         first = rx.first_stop_after(f.t)
         f.stop_latency_s = None if first is None else first - f.t
@@ -350,7 +379,7 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
         "video": str(video), "preset": preset, "minutes": minutes, "wall_s": round(wall, 1), "faults_on": faults,
         "frames": state.frames, "fps": round(state.frames / wall, 2) if wall > 0 else 0.0, "loops": reader.loops,
         "error": error, "run": None if summary is None else summary.to_dict(),
-        "memory": summarise(state.samples, min(max(60.0, 0.1 * wall), 0.5 * wall)),
+        "memory": summarise(state.samples, warmup_s), "py_growth_after_warmup": growth,
         "link": {"datagrams": rx.count, "stops": rx.stops, "fail_safe_stops": rx.fail_safe, "bad": rx.bad,
                  "final": rx.final, "streams": len(rx.streams), "counter_not_increasing": rx.counter_errors},
         "outputs_disabled": list(outputs.disabled), "link_errors": outputs.link_errors,
@@ -379,11 +408,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--error-s", type=float, default=2.0)
     p.add_argument("--sample-s", type=float, default=10.0)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    p.add_argument("--trace", action="store_true", help="follow Python allocations (tracemalloc)")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
     res = run_soak(a.video, preset=a.preset, minutes=a.minutes, out_dir=a.out, faults=a.faults,
                    fault_every_s=a.fault_every, stall_s=a.stall_s, error_s=a.error_s, sample_s=a.sample_s,
-                   overrides=a.set, progress=not a.quiet)
+                   overrides=a.set, progress=not a.quiet, trace=a.trace)
     print(json.dumps({k: res[k] for k in ("frames", "fps", "memory", "link", "faults_stop_within_1s",
                                           "faults_max_latency_s", "error")}, indent=2))
     if res["error"]:
