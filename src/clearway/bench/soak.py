@@ -345,7 +345,11 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
     threads = [threading.Thread(target=sampler, name="soak-sampler", daemon=True)]
     if faults:
         threads.append(threading.Thread(target=injector, name="soak-faults", daemon=True))
-    timer = threading.Timer(minutes * 60.0, runner.stop, args=("soak time",))
+    def time_up() -> None:
+        stop.set()  # no sample from the shutdown (threads already ending)
+        runner.stop("soak time")
+
+    timer = threading.Timer(minutes * 60.0, time_up)
     timer.daemon = True
     for t in threads:
         t.start()
