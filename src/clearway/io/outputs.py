@@ -78,6 +78,11 @@ def _flock(fd: int, what: str, path: object) -> None:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as exc:
+        if exc.errno in (errno.ENOLCK, errno.ENOSYS, errno.EOPNOTSUPP, errno.EINVAL):
+            # a file system without locks (some FUSE mounts): write unlocked, say so
+            print(f"clearway: cannot lock {what} output {path} ({exc.strerror}): another run could write it too",
+                  file=sys.stderr)
+            return
         os.close(fd)
         if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
             raise OutputError(f"{what} output {path} is in use by another clearway run (locked); "
