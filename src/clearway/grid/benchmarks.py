@@ -84,4 +84,9 @@ def run(quick: bool = False) -> list[BenchRow]:
     rows_out.append(BenchRow("grid.pack 6x8", measure(lambda: pack_grid(g), runs=runs // 4, warmup=50)))
     rows_out.append(BenchRow("grid.encode_message 6x8", measure(lambda: encode_message(og, 7), runs=runs // 4,
                                                                  warmup=50)))
+    from .wire import LinkEncoder
+
+    signed = LinkEncoder(key=bytes(32))
+    rows_out.append(BenchRow("grid.LinkEncoder.encode 6x8 + HMAC", measure(lambda: signed.encode(og, 7),
+                                                                            runs=runs // 4, warmup=50)))
     return rows_out
