@@ -313,3 +313,28 @@ def test_failing_frames_sent_stop_grid_shape(tmp_path):
     assert all((m.rows, m.cols) == (3, 4) for m in msgs)
     assert all(m.decision is Action.STOP and m.occupancy.all() for m in msgs)  # no grid: STOP
     assert np.asarray([m.frame for m in msgs if not m.final]).tolist() == [0, 1, 2]
+
+
+def test_closed_socket_disables_the_link_and_the_run_goes_on(tmp_path):
+    cfg = load_config(overrides={"source": {"target_width": None}})
+    rx = Receiver()
+    pipe = link_pipeline(cfg, rx, tmp_path)
+    outputs = pipe.groups["outputs"][0]
+
+    class CloseSocket:
+        name = "close"
+
+        def __call__(self, result):
+            if result.frame.index == 2:
+                outputs.link._sock.close()
+
+    pipe.groups["perception"].append(CloseSocket())
+    summary = run(write_avi(tmp_path / "v.avi", 5), cfg, pipeline=pipe)
+    msgs = rx.close()
+    assert summary.frames == 5 and [m.frame for m in msgs] == [0, 1]
+    assert outputs.disabled and outputs.disabled[0].startswith("link: OSError")
+    recs = [json.loads(line) for line in (tmp_path / "o.jsonl").read_text().splitlines()]
+    frames = [r for r in recs if r["kind"] == "frame"]
+    assert [r["frame"] for r in frames] == list(range(5))  # the log went on
+    assert "grid link: OSError" in frames[2]["errors"][0]["message"] and frames[3]["errors"] == []
+    assert any(r["kind"] == "output_error" and "link" in r["errors"][0] for r in recs)

@@ -437,6 +437,7 @@ class OutputsStage:
         self.disabled: list[str] = []  # "jsonl: OSError: ..." for each output switched off
         self.link_errors = 0
         self.link_error: str | None = None  # the first link error
+        self._last_link_error = ""
         self.final_sent = False
         self._safe_since: tuple[int, float] | None = None  # frame and time the link went to fail-safe frames
         self._last_t: float | None = None
@@ -479,8 +480,9 @@ class OutputsStage:
                 return True
             except Exception as exc:
                 self.link_errors += 1
+                self._last_link_error = _oserror_text(exc)
                 if self.link_error is None:
-                    self.link_error = _oserror_text(exc)
+                    self.link_error = self._last_link_error
                 if isinstance(exc, OSError) and exc.errno in (errno.EBADF, errno.ENOTSOCK):
                     self.link = None
                     self.disabled.append(f"link: {_oserror_text(exc)}")
@@ -578,12 +580,15 @@ class OutputsStage:
     def __call__(self, result: FrameResult) -> None:
         from ..pipeline import timer
 
+        link_errors = self.link_errors
         with timer(result, "outputs.link"):  # first: the controller hears about this frame before anything
             self.send_frame(result)
         with self._lock:
             self._tick()
             self.frames += 1
             errors: list[str] = []
+            if self.link_errors > link_errors:  # recorded on the frame; the link is retried on the next one
+                result.errors.append(StageError(self.name, "OutputError", f"grid link: {self._last_link_error}"))
             if self._video_worker is not None:
                 with timer(result, "outputs.video"):
                     try:
