@@ -338,3 +338,15 @@ def test_closed_socket_disables_the_link_and_the_run_goes_on(tmp_path):
     assert [r["frame"] for r in frames] == list(range(5))  # the log went on
     assert "grid link: OSError" in frames[2]["errors"][0]["message"] and frames[3]["errors"] == []
     assert any(r["kind"] == "output_error" and "link" in r["errors"][0] for r in recs)
+
+
+def test_no_decision_safe_stop_goes_out_as_fail_safe(tmp_path):
+    """A pipeline with reasoning that made no decision gets Decision.safe_stop(rule "no_decision")."""
+    from clearway.io.outputs import is_safe_stop
+    from clearway.types import Decision, Frame, FrameResult, ObstacleGrid
+
+    r = FrameResult(Frame(np.zeros((4, 4, 3), np.uint8)), grid=ObstacleGrid(np.zeros((6, 8), bool)),
+                    decision=Decision.safe_stop("no decision was made on this frame", rule="no_decision"))
+    assert is_safe_stop(r)
+    r.decision = Decision(Action.FORWARD, "Path clear.")
+    assert not is_safe_stop(r)

@@ -400,8 +400,9 @@ def _all_blocked_like(grid: ObstacleGrid | None, rows: int, cols: int) -> Obstac
     return ObstacleGrid(np.ones(shape, bool))
 
 
-#: decision rules that are safe stops (``Decision.safe_stop`` and the run loop's watchdog)
-SAFE_STOP_RULES = frozenset({"fail_safe", "perception_lost"})
+#: decision rules that are safe stops (``Decision.safe_stop`` from the pipeline and the run loop's
+#: watchdog); a new safe-stop rule must be added here (or set ``Decision.fail_safe``)
+SAFE_STOP_RULES = frozenset({"fail_safe", "perception_lost", "no_decision"})
 
 
 def is_safe_stop(result: FrameResult) -> bool:
@@ -410,7 +411,8 @@ def is_safe_stop(result: FrameResult) -> bool:
     reasoning, goes out as it is with decision code 0: the receiver decides from the cells; a
     pipeline with reasoning that made no decision already has the safe stop.)"""
     d = result.decision
-    return bool(result.errors) or result.grid is None or (d is not None and d.rule in SAFE_STOP_RULES)
+    return bool(result.errors) or result.grid is None or (
+        d is not None and (d.rule in SAFE_STOP_RULES or bool(getattr(d, "fail_safe", False))))
 
 
 def _oserror_text(exc: BaseException) -> str:
