@@ -402,7 +402,7 @@ def _all_blocked_like(grid: ObstacleGrid | None, rows: int, cols: int) -> Obstac
 
 #: decision rules that are safe stops (``Decision.safe_stop`` from the pipeline and the run loop's
 #: watchdog); a new safe-stop rule must be added here (or set ``Decision.fail_safe``)
-SAFE_STOP_RULES = frozenset({"fail_safe", "perception_lost", "no_decision"})
+SAFE_STOP_RULES = frozenset({"fail_safe", "perception_lost", "no_decision", "camera_blocked"})
 
 
 def is_safe_stop(result: FrameResult) -> bool:
