@@ -109,8 +109,9 @@ def test_demo_end_to_end(tmp_path):
     assert summary["grid_smoothed"]["cell_accuracy"] > 0.5
     stages = summary["stages"]
     assert any("stereo" in s or "disparity" in s for s in stages), stages
-    if "speech" in summary["files"]:
-        assert (out / "guidance.wav").stat().st_size > 1000
+    if "speech" in summary["files"]:  # audio exactly when the speech gate let a held decision through
+        spoken = [r for r in records if (r.get("extras") or {}).get("speech")]
+        assert ((out / "guidance.wav").stat().st_size > 1000) == bool(spoken)
 
 
 def test_demo_reports_an_unwritable_output_folder(tmp_path):

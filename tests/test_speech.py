@@ -262,12 +262,13 @@ def test_speech_stage_end_to_end_with_espeak_wav(tmp_path):
     if shutil.which("espeak-ng") is None:
         pytest.skip("espeak-ng not installed (.ci/run installs it)")
     out = tmp_path / "speech.wav"
-    cfg = load_config(overrides={"speech": {"enabled": True, "backend": "espeak", "wav": str(out)}})
+    cfg = load_config(overrides={"speech": {"enabled": True, "backend": "espeak", "wav": str(out), "hold_s": 0}})
     stage = build(cfg)
     said = []
     for i, text in enumerate([A, A, A, B]):  # 0, 1, 2, 3 s
+        action = Action.TURN_LEFT if text == A else Action.TURN_RIGHT
         r = FrameResult(Frame(np.zeros((8, 8, 3), np.uint8), index=i, timestamp=float(i)),
-                        decision=Decision(Action.TURN_LEFT, text, severity=Severity.WARNING))
+                        decision=Decision(action, text, severity=Severity.WARNING))
         stage(r)
         said.append(r.extras.get("speech", {}).get("say"))
         stage.worker.wait_idle(5)
@@ -315,12 +316,13 @@ def test_pipeline_with_reasoning_and_speech_stages():
         assert [s.name for s in pipe.groups["reasoning"]] == ["reasoning"]
         assert [s.name for s in pipe.groups["outputs"]][:1] == ["speech"]
         results = [pipe.process(Frame(np.zeros((48, 64, 3), np.uint8), index=i, timestamp=i / 10))
-                   for i in range(3)]
+                   for i in range(5)]
     assert all(isinstance(r.detections, Detections) for r in results)
     d = results[0].decision
     assert d.rule == "center_unknown" and d.message == "Person ahead. Distance unknown. Go slowly."
-    assert results[0].extras["speech"]["say"] == d.message
-    assert "speech" not in results[1].extras  # same message 0.1 s later: suppressed
+    # announced once it has held speech.hold_s (0.3 s), then not again
+    assert ["speech" in r.extras for r in results] == [False, False, False, True, False]
+    assert results[3].extras["speech"]["say"] == d.message
 
 
 class _FakeDetector:

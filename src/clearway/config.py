@@ -215,6 +215,21 @@ class ReasoningConfig(_Section):
     weight_class: float = Field(1.0, ge=0, description="exponent of the class weight in an object's risk")
     weight_confidence: float = Field(1.0, ge=0, description="exponent of the confidence in an object's risk")
     language: str = Field("en", description="message vocabulary (clearway.reasoning.messages.VOCABULARY)")
+    dwell_s: float = Field(
+        0.5, ge=0, description="a milder or sideways decision takes over only after it has held this long, seconds")
+    clear_dwell_s: float = Field(
+        1.0, ge=0, description="a go-on decision (path clear, caution, slight step) replaces a warning after this long")
+    spoken_names: dict[str, str] = Field(
+        default_factory=dict, description="class -> spoken noun, e.g. {motorcycle = 'motorbike'}; overrides language's")
+    spoken_classes: list[str] | None = Field(
+        None, description="classes spoken by name; any other class is spoken as the fallback noun ('obstacle')")
+    spoken_min_conf: float = Field(0.0, ge=0, le=1, description="detections below this are spoken as 'obstacle'")
+    nearfield: bool = Field(False, description="block the path on dense metric depth nearer than nearfield_range_m")
+    nearfield_range_m: float = Field(2.0, gt=0, description="dense depth nearer than this is an obstacle, metres")
+    nearfield_share: float = Field(
+        0.25, gt=0, le=1, description="share of a zone's band pixels nearer than nearfield_range_m that blocks it")
+    nearfield_rows: tuple[float, float] = Field(
+        (0.35, 0.65), description="band of image rows (fractions of the height) that the near-field check looks at")
 
 
 class CollisionConfig(_Section):
@@ -255,6 +270,10 @@ class SpeechConfig(_Section):
     play: bool = Field(False, description="play through aplay/paplay/ffplay when one is installed")
     player: str | None = Field(None, description="player command; default: first of aplay, paplay, ffplay")
     wav: str | None = Field(None, description="write all spoken guidance into this WAV")
+    hold_s: float = Field(0.3, ge=0, description="announce a decision once it has held this long (CRITICAL at once)")
+    clear_hold_s: float = Field(
+        2.0, ge=0, description="'Path clear' is spoken (only after a warning) once the clear path has held this long")
+    reminder_s: float = Field(10.0, ge=0, description="repeat a held warning this often; 0 = never")
 
 
 class OutputConfig(_Section):

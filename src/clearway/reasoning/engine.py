@@ -32,8 +32,8 @@ the reasons of lower rules that also fired are kept as ``"also: ..."``):
 11    path_clear             nothing of the above                          FORWARD        INFO
 ====  =====================  ===========================================  =============  ===========
 
-Proposals are looked at in the order ``forward_path``, ``grid_direction``, then any
-other key. Side choice (rule 4): each object's risk is
+Proposals are looked at in the order ``nearfield`` (dense metric depth, :mod:`.nearfield`),
+``forward_path``, ``grid_direction``, then any other key. Side choice (rule 4): each object's risk is
 ``proximity ** weight_distance * class_weight ** weight_class * confidence ** weight_confidence``
 and a side's risk is the sum over its objects; the side with the lower risk is
 recommended. On a tie the grid direction's turn is followed when it proposes one,
@@ -52,16 +52,21 @@ from .hazard import GroundCheck
 from .messages import Messages, metres
 from .zones import CENTER, LEFT, MEDIUM, NEAR, RIGHT, UNKNOWN, SceneObjects
 
-PROPOSAL_ORDER = ("forward_path", "grid_direction")
+PROPOSAL_ORDER = ("nearfield", "forward_path", "grid_direction")
 _TURNS = (Action.TURN_LEFT, Action.TURN_RIGHT)
 _SOFT = (Action.CAUTION, Action.SLIGHT_LEFT, Action.SLIGHT_RIGHT)
-_DEFAULT_MESSAGES: dict[str, Messages] = {}
+_DEFAULT_MESSAGES: dict[tuple, Messages] = {}
 
 
-def _messages(language: str) -> Messages:
-    m = _DEFAULT_MESSAGES.get(language)
+def _messages(cfg) -> Messages:
+    """The vocabulary a :class:`~clearway.config.ReasoningConfig` asks for (cached per setting)."""
+    names = getattr(cfg, "spoken_names", None) or {}
+    allowed = getattr(cfg, "spoken_classes", None)
+    min_conf = float(getattr(cfg, "spoken_min_conf", 0.0))
+    key = (cfg.language, tuple(sorted(names.items())), None if allowed is None else tuple(allowed), min_conf)
+    m = _DEFAULT_MESSAGES.get(key)
     if m is None:
-        m = _DEFAULT_MESSAGES[language] = Messages(language)
+        m = _DEFAULT_MESSAGES[key] = Messages(cfg.language, names, allowed, min_conf)
     return m
 
 
@@ -130,14 +135,15 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         messages: vocabulary (default: ``config.language``).
     """
     cfg = _config(config)
-    say = messages or _messages(cfg.language)
+    say = messages or _messages(cfg)
     objects = objects if objects is not None else SceneObjects()
     props = _ordered_proposals(proposals)
     warnings = [w for w in (warnings or ()) if isinstance(w, HazardWarning)]
     fired: list[Decision] = []  # every rule that fires, in priority order
 
     def noun_of(i: int | None) -> str:
-        return say.fallback if i is None or not 0 <= i < len(objects) else say.noun(objects.class_name[i])
+        return (say.fallback if i is None or not 0 <= i < len(objects)
+                else say.noun(objects.class_name[i], float(objects.confidence[i])))
 
     # 1. ground hazard
     drops = [w for w in warnings if w.kind == "ground_drop" and w.level is WarningLevel.WARNING]
@@ -200,7 +206,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         if near_left and near_right:
             why += [f"near left: {describe(i)}" for i in near_left]
             why += [f"near right: {describe(i)}" for i in near_right]
-            fired.append(Decision(Action.STOP, say.say("ahead", obj=say.noun(objects.class_name[top]))
+            fired.append(Decision(Action.STOP, say.say("ahead", obj=noun_of(top))
                                   + " " + say.say("all_blocked"), tuple(why), Severity.WARNING, "all_blocked"))
         else:
             if abs(r_left - r_right) > 1e-9:
@@ -211,7 +217,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
             else:
                 turn = Action.TURN_LEFT
                 why.append("tie: default left")
-            msg = say.say("ahead", obj=say.noun(objects.class_name[top])) + " " + say.say(
+            msg = say.say("ahead", obj=noun_of(top)) + " " + say.say(
                 "center_blocked", "turn_left" if turn is Action.TURN_LEFT else "turn_right")
             fired.append(Decision(turn, msg, tuple(why), Severity.WARNING, "center_blocked"))
 
@@ -228,7 +234,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
     # 7. center objects of unknown distance
     if unknown_center:
         top = max(unknown_center, key=lambda i: risk[i])
-        fired.append(Decision(Action.CAUTION, say.say("unknown_distance", obj=say.noun(objects.class_name[top])),
+        fired.append(Decision(Action.CAUTION, say.say("unknown_distance", obj=noun_of(top)),
                               tuple(f"center_unknown: {describe(i)}" for i in unknown_center),
                               Severity.ADVISORY, "center_unknown"))
 
@@ -256,11 +262,11 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
             fired.append(Decision(Action.CAUTION, say.say("side_both"), why, Severity.ADVISORY, "side_obstacles"))
         elif near_left:
             top = max(near_left, key=lambda i: risk[i])
-            fired.append(Decision(Action.SLIGHT_RIGHT, say.say("side_left", obj=say.noun(objects.class_name[top])),
+            fired.append(Decision(Action.SLIGHT_RIGHT, say.say("side_left", obj=noun_of(top)),
                                   why, Severity.ADVISORY, "side_obstacle"))
         else:
             top = max(near_right, key=lambda i: risk[i])
-            fired.append(Decision(Action.SLIGHT_LEFT, say.say("side_right", obj=say.noun(objects.class_name[top])),
+            fired.append(Decision(Action.SLIGHT_LEFT, say.say("side_right", obj=noun_of(top)),
                                   why, Severity.ADVISORY, "side_obstacle"))
 
     # 10. soft proposals
@@ -285,3 +291,64 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         best = Decision(best.action, best.message,
                         best.reasons + tuple(f"also: {d.rule}" for d in fired[1:]), best.severity, best.rule)
     return best
+
+
+_GO = "go"
+
+
+def _dwell_key(action: Action) -> str:
+    """Decisions that let the walker go on (forward, caution, a slight step) count as one kind."""
+    from ..metrics.navigation import SAFE_ACTIONS
+
+    return _GO if action in SAFE_ACTIONS else action.value
+
+
+class DecisionStabiliser:
+    """Hysteresis and dwell over the per-frame decisions (pure; the clock is the frame timestamp, s).
+
+    * A more severe decision (higher :class:`~clearway.types.Severity`) takes over at once, and so
+      does the same action again (its message and reasons are refreshed).
+    * A milder or sideways one takes over only once it has been proposed on every frame for
+      ``dwell_s`` (another warning) or ``clear_dwell_s`` (a go-on decision: path clear, caution, a
+      slight step - leaving a warning needs the longer proof). Until then the held decision is
+      returned with a ``held:`` reason naming the pending one.
+
+    Go-on decisions count as one kind while they wait (a path that is clear with a slight step aside
+    is still clear), so their mutual flicker does not restart the wait. The clock going backwards
+    (a new source) resets the history.
+    """
+
+    def __init__(self, dwell_s: float = 0.5, clear_dwell_s: float = 1.0):
+        self.dwell_s = float(dwell_s)
+        self.clear_dwell_s = float(clear_dwell_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self.current: Decision | None = None
+        self.pending_key: str | None = None
+        self.pending_since = float("-inf")
+        self.last_now = float("-inf")
+
+    def update(self, decision: Decision, now: float) -> Decision:
+        """The decision to act on at time ``now`` given this frame's raw ``decision``."""
+        if now < self.last_now:
+            self.reset()
+        self.last_now = float(now)
+        cur = self.current
+        if cur is None or decision.severity > cur.severity or decision.action is cur.action:
+            self.current, self.pending_key = decision, None
+            return decision
+        key = _dwell_key(decision.action)
+        if key == _dwell_key(cur.action) and key == _GO:  # among go-on decisions: no wait
+            self.current, self.pending_key = decision, None
+            return decision
+        if key != self.pending_key:
+            self.pending_key, self.pending_since = key, float(now)
+        need = self.clear_dwell_s if key == _GO else self.dwell_s
+        held = now - self.pending_since
+        if held + 1e-9 >= need:
+            self.current, self.pending_key = decision, None
+            return decision
+        return Decision(cur.action, cur.message,
+                        (*cur.reasons, f"held: {decision.rule} ({decision.action.value}) pending "
+                                       f"{held:.2f} of {need:.2f} s"), cur.severity, cur.rule)

@@ -79,20 +79,41 @@ VOCABULARY: dict[str, dict[str, Mapping[str, str]]] = {
 }
 
 
-class Messages:
-    """Templates and nouns of one language (``KeyError``-free: unknown classes get the fallback noun)."""
+def _key(class_name: object) -> str:
+    return str(class_name).strip().lower().replace("_", " ")
 
-    def __init__(self, language: str = "en"):
+
+class Messages:
+    """Templates and nouns of one language (``KeyError``-free: unknown classes get the fallback noun).
+
+    A preset's vocabulary narrows what is said: ``names`` maps a class to its spoken noun (over the
+    language's own), ``allowed`` (``None`` = all) lists the classes spoken by name - any other is the
+    fallback noun ("Obstacle"), so a walker never hears a detector's "giraffe" for a wall - and a
+    detection below ``min_conf`` is also just an obstacle (its class is a guess).
+    """
+
+    def __init__(self, language: str = "en", names: Mapping[str, str] | None = None,
+                 allowed: list[str] | tuple[str, ...] | None = None, min_conf: float = 0.0):
         base = VOCABULARY["en"]
         vocab = VOCABULARY.get(language.split("-")[0].lower(), base)
         self.language = language
         self.templates = {**base["templates"], **vocab["templates"]}
         self.nouns = dict(vocab["nouns"])
+        for k, v in (names or {}).items():
+            v = str(v).strip()
+            self.nouns[_key(k)] = v[:1].upper() + v[1:]
+        self.allowed = None if allowed is None else frozenset(_key(c) for c in allowed)
+        self.min_conf = float(min_conf)
         self.fallback = str(vocab["fallback_noun"])
 
-    def noun(self, class_name: str) -> str:
-        """The spoken noun of a class; ids without a name (``class_7``) become the fallback noun."""
-        name = str(class_name).strip().lower().replace("_", " ")
+    def noun(self, class_name: str, confidence: float | None = None) -> str:
+        """The spoken noun of a class; ids without a name (``class_7``), classes outside the allow-list
+        and detections below ``min_conf`` become the fallback noun."""
+        name = _key(class_name)
+        if self.allowed is not None and name not in self.allowed:
+            return self.fallback
+        if confidence is not None and confidence == confidence and confidence < self.min_conf:
+            return self.fallback
         if name in self.nouns:
             return self.nouns[name]
         if not name or name.startswith("class "):

@@ -4,15 +4,19 @@ from __future__ import annotations
 
 from ..pipeline import timer
 from ..types import Decision, FrameResult
-from .engine import decide
+from .engine import DecisionStabiliser, decide
 from .hazard import ground_check
 from .messages import Messages
+from .nearfield import nearfield_check
 from .zones import classify
 
 
 class ReasoningStage:
-    """Fills ``result.decision``; writes ``zone``, ``tier`` and ``nearness`` into ``detections.data``
-    and the ground check into ``result.extras["ground"]``."""
+    """Fills ``result.decision`` (stabilised: :class:`~.engine.DecisionStabiliser`; the frame's own
+    decision goes to ``result.extras["raw_decision"]`` when it differs); writes ``zone``, ``tier`` and
+    ``nearness`` into ``detections.data``, the ground check into ``result.extras["ground"]`` and,
+    with ``reasoning.nearfield``, the near-field check into ``result.extras["nearfield"]`` and its
+    proposal into ``result.proposals["nearfield"]``."""
 
     name = "reasoning"
 
@@ -20,14 +24,25 @@ class ReasoningStage:
         from ..config import ReasoningConfig
 
         self.config = config or ReasoningConfig()
-        self.messages = Messages(self.config.language)
+        cfg = self.config
+        self.messages = Messages(cfg.language, cfg.spoken_names, cfg.spoken_classes, cfg.spoken_min_conf)
+        self.stabiliser = DecisionStabiliser(cfg.dwell_s, cfg.clear_dwell_s)
+
+    def reset(self) -> None:
+        self.stabiliser.reset()
+
+    def _settle(self, result: FrameResult, raw: Decision) -> None:
+        decision = self.stabiliser.update(raw, result.frame.timestamp)
+        if decision is not raw:
+            result.extras["raw_decision"] = raw.to_dict()
+        result.decision = decision
 
     def __call__(self, result: FrameResult) -> None:
         cfg = self.config
         has_input = (result.detections is not None or result.depth is not None or result.grid is not None
                      or result.obstacle_map is not None or bool(result.proposals) or bool(result.warnings))
         if not has_input:
-            result.decision = Decision.safe_stop("no perception input on this frame", rule="no_input")
+            self._settle(result, Decision.safe_stop("no perception input on this frame", rule="no_input"))
             return
         ground = None
         if result.depth is not None and cfg.hazard != "off":
@@ -35,6 +50,14 @@ class ReasoningStage:
                 ground = ground_check(result.depth.nearness, cfg.hazard, cfg.hazard_threshold, cfg.hazard_stride,
                                       cfg.plane_threshold)
             result.extras["ground"] = ground.to_dict()
+        if cfg.nearfield and result.depth is not None and result.depth.metric_m is not None:
+            with timer(result, "reasoning.nearfield"):
+                near = nearfield_check(result.depth.metric_m, cfg.nearfield_range_m, cfg.nearfield_share,
+                                       cfg.nearfield_rows, cfg.zone_left, cfg.zone_right)
+            result.extras["nearfield"] = near.to_dict()
+            proposal = near.proposal()
+            if proposal is not None:
+                result.proposals["nearfield"] = proposal
         with timer(result, "reasoning.zones"):
             objects = classify(result.detections, result.depth, result.frame.width, cfg, result.frame.height)
         if result.detections is not None and len(result.detections):
@@ -42,8 +65,9 @@ class ReasoningStage:
             result.detections.data["tier"] = objects.tier.astype(str)
             result.detections.data["nearness"] = objects.nearness
         with timer(result, "reasoning.decide"):
-            result.decision = decide(objects, ground=ground, proposals=result.proposals, warnings=result.warnings,
-                                     config=cfg, messages=self.messages)
+            raw = decide(objects, ground=ground, proposals=result.proposals, warnings=result.warnings,
+                         config=cfg, messages=self.messages)
+        self._settle(result, raw)
 
 
 def build(config) -> ReasoningStage | None:

@@ -86,3 +86,83 @@ class VoicePolicy:
         """The worker dropped ``text`` unspoken: let it be said again on the next frame."""
         if self.last_text == text:
             self.reset()
+
+
+class AnnouncementGate:
+    """Which decisions are worth announcing at all: only those that have *held*.
+
+    Pure and clock-free like :class:`VoicePolicy`, which still filters what passes here. A decision
+    (keyed by its action) is announced once, when it has been the decision for ``hold_s`` seconds
+    (CRITICAL ones at once); "Path clear" (FORWARD) needs ``clear_hold_s`` and is only spoken as the
+    all-clear after a spoken warning, so a path that clears for a moment between two warnings of the
+    same obstacle stays silent. A held WARNING or CRITICAL decision is repeated every ``reminder_s``
+    (0 = never) while it lasts.
+    """
+
+    def __init__(self, hold_s: float = 0.3, clear_hold_s: float = 2.0, reminder_s: float = 10.0):
+        self.hold_s = float(hold_s)
+        self.clear_hold_s = float(clear_hold_s)
+        self.reminder_s = float(reminder_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the decision history (a new source)."""
+        self.action = None
+        self.since = float("-inf")
+        self.announced = False
+        self.last_spoken_action = None
+        self.last_spoken_time = float("-inf")
+        self.last_now = float("-inf")
+
+    def offer(self, action, message: str | None, severity: Severity = Severity.INFO, now: float = 0.0) -> str | None:
+        """The message to hand to the voice policy on this frame, or ``None``."""
+        from ..types import Action
+
+        if now < self.last_now:  # the clock went backwards: a new source
+            self.reset()
+        self.last_now = now
+        action = Action(action)
+        if action != self.action:
+            self.action, self.since, self.announced = action, float(now), False
+        if not message or not message.strip():
+            return None
+        severity = Severity(severity)
+        held = now - self.since
+        if not self.announced:
+            need = 0.0 if severity >= Severity.CRITICAL else (
+                self.clear_hold_s if action is Action.FORWARD else self.hold_s)
+            if held + 1e-9 < need:
+                return None
+            self.announced = True
+            if action is Action.FORWARD and self.last_spoken_action in (None, Action.FORWARD):
+                return None  # the all-clear follows a warning; it is not a greeting
+            self.last_spoken_action, self.last_spoken_time = action, float(now)
+            return message
+        if (self.reminder_s > 0 and severity >= Severity.WARNING
+                and now - self.last_spoken_time + 1e-9 >= self.reminder_s):
+            self.last_spoken_time = float(now)
+            return message
+        return None
+
+    def retract(self) -> None:
+        """The last offered message was not spoken: offer the current decision again."""
+        self.announced = False
+
+
+def spoken_messages(decisions, timestamps, gate: AnnouncementGate | None = None,
+                    policy: VoicePolicy | None = None) -> list[tuple[float, str]]:
+    """``(time, text)`` of the messages that the gate and the voice policy let through for a sequence
+    of decisions (``None`` entries are skipped) at ``timestamps`` seconds - what the speech stage says."""
+    gate = gate or AnnouncementGate()
+    policy = policy or VoicePolicy()
+    out = []
+    for d, t in zip(decisions, timestamps):
+        if d is None:
+            continue
+        text = gate.offer(d.action, d.message, d.severity, now=float(t))
+        if text is None:
+            continue
+        utt = policy.offer(text, d.severity, now=float(t))
+        if utt is not None:
+            out.append((float(t), utt.text))
+    return out

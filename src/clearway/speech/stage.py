@@ -6,18 +6,20 @@ import threading
 
 from ..types import FrameResult
 from .backends import get_backend
-from .policy import Utterance, VoicePolicy
+from .policy import AnnouncementGate, Utterance, VoicePolicy
 from .worker import SpeechWorker, WavSink
 
 
 class SpeechStage:
-    """Offers each frame's decision to the :class:`VoicePolicy` (clock = frame timestamp) and hands
-    accepted utterances to the :class:`SpeechWorker`; records ``result.extras["speech"]``."""
+    """Offers each frame's decision to the :class:`AnnouncementGate` (only held decisions pass), then to
+    the :class:`VoicePolicy` (clock = frame timestamp), and hands accepted utterances to the
+    :class:`SpeechWorker`; records ``result.extras["speech"]``."""
 
     name = "speech"
 
-    def __init__(self, policy: VoicePolicy, worker: SpeechWorker):
+    def __init__(self, policy: VoicePolicy, worker: SpeechWorker, gate: AnnouncementGate | None = None):
         self.policy = policy
+        self.gate = gate  # None: every decision goes straight to the voice policy
         self.worker = worker
         self._lock = threading.Lock()
         worker.on_drop = self._on_drop
@@ -25,13 +27,18 @@ class SpeechStage:
     def _on_drop(self, utt: Utterance, why: str) -> None:
         with self._lock:
             self.policy.retract(utt.text)
+            if self.gate is not None:
+                self.gate.retract()
 
     def __call__(self, result: FrameResult) -> None:
         decision = result.decision
         if decision is None:
             return
+        now = result.frame.timestamp
         with self._lock:
-            utt = self.policy.offer(decision.message, decision.severity, now=result.frame.timestamp)
+            text = (decision.message if self.gate is None
+                    else self.gate.offer(decision.action, decision.message, decision.severity, now=now))
+            utt = None if text is None else self.policy.offer(text, decision.severity, now=now)
         if utt is not None:
             self.worker.submit(utt)
             result.extras["speech"] = {"say": utt.text, "interrupt": utt.interrupt,
@@ -40,6 +47,8 @@ class SpeechStage:
     def reset(self) -> None:
         with self._lock:
             self.policy.reset()
+            if self.gate is not None:
+                self.gate.reset()
 
     def close(self) -> None:
         self.worker.close()
@@ -52,6 +61,7 @@ def build(config) -> SpeechStage | None:
         return None
     backend = get_backend(cfg.backend, language=cfg.language, rate_wpm=cfg.rate_wpm, voice=cfg.voice)
     policy = VoicePolicy(cfg.repeat_delay_s, cfg.similarity, cfg.interrupt_critical)
+    gate = AnnouncementGate(cfg.hold_s, cfg.clear_hold_s, cfg.reminder_s)
     sink = WavSink(cfg.wav) if cfg.wav else None
     worker = SpeechWorker(backend, play=cfg.play, player=cfg.player, sink=sink, stale_after_s=cfg.stale_after_s)
-    return SpeechStage(policy, worker)
+    return SpeechStage(policy, worker, gate)
