@@ -333,7 +333,7 @@ def test_stage_end_to_end_writes_zone_tier_and_decision():
     assert r.decision.message == "Person ahead. Center blocked. Turn right."
     assert list(r.detections.data["zone"]) == ["center", "left"]
     assert list(r.detections.data["tier"]) == ["near", "far"]
-    assert r.extras["ground"]["method"] == "seed"
+    assert r.extras["ground"]["method"] == "ground_plane"  # the default since the seed rule alarms on flat ground
     assert {"reasoning.zones", "reasoning.decide", "reasoning.ground"} <= set(r.timings)
     rec = r.to_dict()
     assert rec["detections"][0]["zone"] == "center" and rec["decision"]["rule"] == "center_blocked"

@@ -195,7 +195,10 @@ class ReasoningConfig(_Section):
         "center", description="nearness at the box centre pixel (seed) or median of the central half of the box")
     unknown_policy: Literal["caution", "medium", "ignore"] = Field(
         "caution", description="Center objects with unknown distance: advise caution, treat as Medium, or ignore")
-    hazard: Literal["seed", "ground_plane", "off"] = "seed"
+    # ground_plane by default: the seed's strip rule calls flat roads and floors a drop (docs/reasoning.md)
+    hazard: Literal["seed", "ground_plane", "off"] = "ground_plane"
+    hazard_persist_s: float = Field(
+        0.2, ge=0, description="a ground drop is reported once the check has flagged it on every frame this long")
     hazard_threshold: float = Field(0.25, ge=0, le=1, description="seed rule: bottom - mid gap that flags a drop")
     collision_zones: list[Literal["left", "center", "right"]] = Field(
         default_factory=lambda: ["center"],
@@ -216,9 +219,9 @@ class ReasoningConfig(_Section):
     weight_confidence: float = Field(1.0, ge=0, description="exponent of the confidence in an object's risk")
     language: str = Field("en", description="message vocabulary (clearway.reasoning.messages.VOCABULARY)")
     dwell_s: float = Field(
-        0.5, ge=0, description="a milder or sideways decision takes over only after it has held this long, seconds")
+        0.5, ge=0, description="a milder, sideways or advisory decision takes over only after it has held this long, s")
     clear_dwell_s: float = Field(
-        1.0, ge=0, description="a go-on decision (path clear, caution, slight step) replaces a warning after this long")
+        0.5, ge=0, description="a go-on decision (path clear, caution, slight step) replaces a warning after this long")
     spoken_names: dict[str, str] = Field(
         default_factory=dict, description="class -> spoken noun, e.g. {motorcycle = 'motorbike'}; overrides language's")
     spoken_classes: list[str] | None = Field(
@@ -272,7 +275,7 @@ class SpeechConfig(_Section):
     wav: str | None = Field(None, description="write all spoken guidance into this WAV")
     hold_s: float = Field(0.3, ge=0, description="announce a decision once it has held this long (CRITICAL at once)")
     clear_hold_s: float = Field(
-        2.0, ge=0, description="'Path clear' is spoken (only after a warning) once the clear path has held this long")
+        2.5, ge=0, description="the all-clear is spoken (only after a warning) once the way has been open this long")
     reminder_s: float = Field(10.0, ge=0, description="repeat a held warning this often; 0 = never")
 
 

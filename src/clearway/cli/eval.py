@@ -55,7 +55,7 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 
 
 @click.command(name="eval")
-@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene"]))
+@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene", "guidance"]))
 @click.argument("data", type=click.Path())
 @click.option("--model", default=None,
               help="model name or path (depth, detection; stereo: detector for per-object distances)")
@@ -78,13 +78,19 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 @click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
               help="write a Markdown report with plots into this folder")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="write the metrics as JSON")
+@click.option("--ego", type=click.Choice(["vehicle", "walker"]), default="vehicle", show_default=True,
+              help="guidance on KITTI frames: the ego corridor (vehicle |x|<=1.8 m to the stopping distance at "
+                   "collision.speed_mps; walker |x|<=0.6 m to 2 m)")
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
 def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered, limit,
-            report_dir, json_out, progress,
+            report_dir, json_out, ego, progress,
             config_path, preset, overrides) -> None:
-    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene) on the labelled DATA."""
+    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene, guidance) on the labelled DATA.
+
+    guidance: DATA is the walk label CSV (with --source VIDEO or --predictions), a folder of highway
+    stills, a KITTI object folder (image_2/ + label_2/) or a synthetic scene folder."""
     from ..eval import labels as L
     from ..eval import report as R
     from ..eval import runners
@@ -112,6 +118,10 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
             nd = int(nd)
         evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
                                      num_disparities=nd)]
+    elif kind == "guidance":
+        from ..eval.guidance import run_guidance
+
+        evals = [run_guidance(data, config, source, predictions, progress, ego)]
     else:
         evals = runners.eval_scene(data, config, progress)
     for r in evals:

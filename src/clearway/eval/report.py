@@ -146,6 +146,47 @@ def plot_range_errors(series: dict[str, Any], path: Path) -> Path:
 # --------------------------------------------------------------------------- tables
 
 
+_ACTION_LEVEL = {"forward": 0, "slight_left": 0.5, "slight_right": 0.5, "caution": 1, "turn_left": 2,
+                 "turn_right": 2, "stop": 3}
+
+
+def plot_guidance_timeline(runs: dict[str, dict[str, Any]], path: Path, title: str = "") -> Path:
+    """Decision timeline of one or more runs (e.g. before / after) over the labels of one clip.
+
+    Each run is a guidance ``series`` (``times``, ``actions``, ``label_times``, ``label_unsafe``,
+    ``spoken``); the top panel shows the labels (blocked / clear / unsure), one panel per run shows
+    its action level (forward, slight, caution, turn, stop) with spoken messages as ticks."""
+    plt = _plt()
+    names = list(runs)
+    fig, axes = plt.subplots(len(names) + 1, 1, figsize=(10, 1.4 + 1.6 * len(names)), sharex=True)
+    first = runs[names[0]]
+    lt = np.asarray(first["label_times"], float)
+    lu = first["label_unsafe"]
+    ax = axes[0]
+    for t, u in zip(lt, lu):
+        color = "#888888" if u is None else ("#d62728" if u else "#2ca02c")
+        ax.axvspan(t - 1 / 6, t + 1 / 6, color=color, alpha=0.8, lw=0)
+    ax.set_yticks([])
+    ax.set_ylabel("label", rotation=0, ha="right", va="center")
+    ax.set_title(title or "labels: red = blocked, green = clear, grey = unsure")
+    for ax, name in zip(axes[1:], names):
+        s = runs[name]
+        t = np.asarray(s["times"], float)
+        lvl = np.array([_ACTION_LEVEL.get(a, 3) for a in s["actions"]], float)
+        ax.step(t, lvl, where="post", color="#1f77b4", lw=1.2)
+        for tu, u in zip(lt, lu):
+            if u:
+                ax.axvspan(tu - 1 / 6, tu + 1 / 6, color="#d62728", alpha=0.12, lw=0)
+        sp = [x[0] for x in s.get("spoken", [])]
+        ax.plot(sp, [3.6] * len(sp), "v", color="#ff7f0e", ms=5, label=f"spoken ({len(sp)})")
+        ax.set_yticks([0, 1, 2, 3], ["forward", "caution", "turn", "stop"])
+        ax.set_ylim(-0.4, 4.0)
+        ax.set_ylabel(name, rotation=0, ha="right", va="center")
+        ax.legend(loc="upper right", fontsize=7, frameon=False)
+    axes[-1].set_xlabel("time (s)")
+    return _save(fig, path)
+
+
 def _fmt(v: Any, pct: bool = False) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
@@ -214,6 +255,26 @@ def section(result: EvalResult) -> str:
             lines += ["", _md(["pair", "class", "box (px)", "GT (m)", "stereo (m)", "error (m)"],
                               [[o["pair"], o["class"], o["xyxy"], _fmt(o["gt_m"]), _fmt(o["pred_m"]),
                                 _fmt(o["error_m"])] for o in result.series.get("objects", [])])]
+    elif result.kind == "guidance":
+        rows = [["frames scored (unsure excluded)", f"{m['frames']} ({m['excluded_unsure']})"],
+                ["false-safe rate (unsafe called safe)", _fmt(m["false_safe_rate"], True)],
+                ["false-unsafe rate (safe called unsafe)", _fmt(m["false_unsafe_rate"], True)],
+                ["direction agreement", f"{_fmt(m['direction_agreement'], True)} of {m['direction_frames']}"],
+                ["STOP or CAUTION on safe frames", f"{m['stop_or_caution_on_safe']} of {m['safe_frames']}"],
+                ["drop alarms on flat-ground frames", f"{m['drop_alarms_on_flat']} of {m['flat_frames']}"]]
+        if m.get("duration_s") is not None:
+            rows += [["decision changes per 10 s", _fmt(m["changes_per_10s"])],
+                     ["spoken messages (per minute)", f"{m['spoken_messages']} ({_fmt(m['spoken_per_min'])})"],
+                     ["unsafe episodes (missed)", f"{m['episodes']} ({m['missed_episodes']})"],
+                     ["first warning delay, mean / max (s)", f"{_fmt(m['mean_delay_s'])} / {_fmt(m['max_delay_s'])}"],
+                     ["duration (s)", _fmt(m["duration_s"])]]
+        lines.append(_md(["metric", "value"], rows))
+        lines.append("\nPositive class = safe; safe actions = forward, caution, slight left/right.")
+        if not result.series.get("sequence", True):
+            lines += ["", _md(["image", "label", "action", "rule", "message", "note"],
+                              [[Path(i["image"]).name if i["image"] else i["frame"],
+                                "unsafe" if i["unsafe"] else ("safe" if i["unsafe"] is False else "unsure"),
+                                i["action"], i["rule"], i["message"], i["note"]] for i in result.items])]
     else:
         lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
     if result.notes:
@@ -230,6 +291,8 @@ def _plot_for(result: EvalResult, out_dir: Path, idx: int) -> Path | None:
         return plot_scenarios(s, out_dir / f"{name}_fsr_fur.png")
     if result.kind == "depth" and np.asarray(s.get("gt", ())).size:
         return plot_depth_scatter(s, out_dir / f"{name}_scatter.png")
+    if result.kind == "guidance" and s.get("sequence") and s.get("times"):
+        return plot_guidance_timeline({"decision": s}, out_dir / f"{name}_timeline.png")
     if result.kind == "stereo" and s.get("ranges"):
         return plot_range_errors(s, out_dir / f"{name}_range.png")
     return None

@@ -82,6 +82,8 @@ def read_results_jsonl(path: str | Path) -> dict[int, FrameResult]:
                 continue
             try:
                 rec = json.loads(line)
+                if isinstance(rec, dict) and rec.get("kind", "frame") != "frame":
+                    continue  # the run's start / end records
                 res = FrameResult.from_dict(rec)
             except json.JSONDecodeError as exc:
                 raise InputError(f"{path}:{lineno}: not valid JSON ({exc.msg})") from None

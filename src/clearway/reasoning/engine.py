@@ -306,16 +306,16 @@ def _dwell_key(action: Action) -> str:
 class DecisionStabiliser:
     """Hysteresis and dwell over the per-frame decisions (pure; the clock is the frame timestamp, s).
 
-    * A more severe decision (higher :class:`~clearway.types.Severity`) takes over at once, and so
-      does the same action again (its message and reasons are refreshed).
-    * A milder or sideways one takes over only once it has been proposed on every frame for
-      ``dwell_s`` (another warning) or ``clear_dwell_s`` (a go-on decision: path clear, caution, a
-      slight step - leaving a warning needs the longer proof). Until then the held decision is
-      returned with a ``held:`` reason naming the pending one.
+    * A more severe decision of severity WARNING or CRITICAL (a blocked path, a hazard) takes over at
+      once, and so does the same action again (its message and reasons are refreshed).
+    * Any other - milder, sideways, or advice (ADVISORY: caution, a slight step) while the way is
+      open - takes over only once it has been proposed on every frame for ``dwell_s``, or for
+      ``clear_dwell_s`` when a go-on decision (path clear, caution, a slight step) replaces a
+      warning. Until then the held decision is returned with a ``held:`` reason naming the pending one.
 
     Go-on decisions count as one kind while they wait (a path that is clear with a slight step aside
-    is still clear), so their mutual flicker does not restart the wait. The clock going backwards
-    (a new source) resets the history.
+    is still clear), so their mutual flicker does not restart the wait; the latest one is adopted.
+    The clock going backwards (a new source) resets the history.
     """
 
     def __init__(self, dwell_s: float = 0.5, clear_dwell_s: float = 1.0):
@@ -335,16 +335,14 @@ class DecisionStabiliser:
             self.reset()
         self.last_now = float(now)
         cur = self.current
-        if cur is None or decision.severity > cur.severity or decision.action is cur.action:
+        urgent = decision.severity > cur.severity and decision.severity >= Severity.WARNING if cur else True
+        if urgent or decision.action is cur.action:
             self.current, self.pending_key = decision, None
             return decision
         key = _dwell_key(decision.action)
-        if key == _dwell_key(cur.action) and key == _GO:  # among go-on decisions: no wait
-            self.current, self.pending_key = decision, None
-            return decision
         if key != self.pending_key:
             self.pending_key, self.pending_since = key, float(now)
-        need = self.clear_dwell_s if key == _GO else self.dwell_s
+        need = self.clear_dwell_s if key == _GO and _dwell_key(cur.action) != _GO else self.dwell_s
         held = now - self.pending_since
         if held + 1e-9 >= need:
             self.current, self.pending_key = decision, None

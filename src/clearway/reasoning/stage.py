@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from ..pipeline import timer
 from ..types import Decision, FrameResult
 from .engine import DecisionStabiliser, decide
-from .hazard import ground_check
+from .hazard import GroundCheck, ground_check
 from .messages import Messages
 from .nearfield import nearfield_check
 from .zones import classify
@@ -27,9 +29,26 @@ class ReasoningStage:
         cfg = self.config
         self.messages = Messages(cfg.language, cfg.spoken_names, cfg.spoken_classes, cfg.spoken_min_conf)
         self.stabiliser = DecisionStabiliser(cfg.dwell_s, cfg.clear_dwell_s)
+        self._drop_since: float | None = None
 
     def reset(self) -> None:
         self.stabiliser.reset()
+        self._drop_since = None
+
+    def _confirm(self, ground: GroundCheck, now: float) -> GroundCheck:
+        """A drop is a feature of the ground that stays in view as the carrier approaches: report it once
+        the check has flagged it on every frame for ``hazard_persist_s`` (a single-frame outlier while
+        the camera pans is not one)."""
+        if not ground.hazard:
+            self._drop_since = None
+            return ground
+        if self._drop_since is None or now < self._drop_since:
+            self._drop_since = now
+        held = now - self._drop_since
+        if held + 1e-9 >= self.config.hazard_persist_s:
+            return ground
+        need = self.config.hazard_persist_s
+        return replace(ground, hazard=False, reason=f"unconfirmed ({held:.2f} of {need:.2f} s): {ground.reason}")
 
     def _settle(self, result: FrameResult, raw: Decision) -> None:
         decision = self.stabiliser.update(raw, result.frame.timestamp)
@@ -49,6 +68,7 @@ class ReasoningStage:
             with timer(result, "reasoning.ground"):
                 ground = ground_check(result.depth.nearness, cfg.hazard, cfg.hazard_threshold, cfg.hazard_stride,
                                       cfg.plane_threshold)
+            ground = self._confirm(ground, result.frame.timestamp)
             result.extras["ground"] = ground.to_dict()
         if cfg.nearfield and result.depth is not None and result.depth.metric_m is not None:
             with timer(result, "reasoning.nearfield"):

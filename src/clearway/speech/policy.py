@@ -89,17 +89,20 @@ class VoicePolicy:
 
 
 class AnnouncementGate:
-    """Which decisions are worth announcing at all: only those that have *held*.
+    """Which decisions are worth announcing at all: changes of the walker's situation that have *held*.
 
-    Pure and clock-free like :class:`VoicePolicy`, which still filters what passes here. A decision
-    (keyed by its action) is announced once, when it has been the decision for ``hold_s`` seconds
-    (CRITICAL ones at once); "Path clear" (FORWARD) needs ``clear_hold_s`` and is only spoken as the
-    all-clear after a spoken warning, so a path that clears for a moment between two warnings of the
-    same obstacle stays silent. A held WARNING or CRITICAL decision is repeated every ``reminder_s``
-    (0 = never) while it lasts.
+    Pure and clock-free like :class:`VoicePolicy`, which still filters what passes here. The
+    situation is *go* (the action lets the walker go on: forward, caution, a slight step) or
+    *blocked* (turn, stop). A new situation is announced once it has lasted ``hold_s`` seconds
+    (blocked) or ``clear_hold_s`` (go: "Path clear."); a CRITICAL decision is announced at once,
+    also when it escalates a blocked situation. "Path clear." is only the all-clear after a spoken
+    warning - not a greeting, and never said when the way clears for less than ``clear_hold_s``
+    between two warnings of the same obstacle. While blocked, the current message is repeated every
+    ``reminder_s`` (0 = never), which also carries a changed instruction (turn -> stop) within the
+    same blocked situation. Advice while the way is open (a slight step, go slowly) is not spoken.
     """
 
-    def __init__(self, hold_s: float = 0.3, clear_hold_s: float = 2.0, reminder_s: float = 10.0):
+    def __init__(self, hold_s: float = 0.3, clear_hold_s: float = 2.5, reminder_s: float = 10.0):
         self.hold_s = float(hold_s)
         self.clear_hold_s = float(clear_hold_s)
         self.reminder_s = float(reminder_s)
@@ -107,42 +110,52 @@ class AnnouncementGate:
 
     def reset(self) -> None:
         """Forget the decision history (a new source)."""
-        self.action = None
+        self.situation: str | None = None
         self.since = float("-inf")
         self.announced = False
-        self.last_spoken_action = None
+        self.spoken_situation: str | None = None
+        self.spoken_severity = Severity.INFO
         self.last_spoken_time = float("-inf")
         self.last_now = float("-inf")
 
-    def offer(self, action, message: str | None, severity: Severity = Severity.INFO, now: float = 0.0) -> str | None:
-        """The message to hand to the voice policy on this frame, or ``None``."""
+    @staticmethod
+    def situation_of(action) -> str:
+        from ..metrics.navigation import SAFE_ACTIONS
         from ..types import Action
 
+        return "go" if Action(action) in SAFE_ACTIONS else "blocked"
+
+    def _speak(self, situation: str, severity: Severity, now: float, message: str) -> str:
+        self.announced = True
+        self.spoken_situation, self.spoken_severity, self.last_spoken_time = situation, severity, float(now)
+        return message
+
+    def offer(self, action, message: str | None, severity: Severity = Severity.INFO, now: float = 0.0) -> str | None:
+        """The message to hand to the voice policy on this frame, or ``None``."""
         if now < self.last_now:  # the clock went backwards: a new source
             self.reset()
         self.last_now = now
-        action = Action(action)
-        if action != self.action:
-            self.action, self.since, self.announced = action, float(now), False
+        situation = self.situation_of(action)
+        severity = Severity(severity)
+        if situation != self.situation:
+            self.situation, self.since, self.announced = situation, float(now), False
         if not message or not message.strip():
             return None
-        severity = Severity(severity)
-        held = now - self.since
-        if not self.announced:
-            need = 0.0 if severity >= Severity.CRITICAL else (
-                self.clear_hold_s if action is Action.FORWARD else self.hold_s)
-            if held + 1e-9 < need:
-                return None
+        if situation == "blocked":
+            if severity >= Severity.CRITICAL and (not self.announced or self.spoken_severity < Severity.CRITICAL):
+                return self._speak(situation, severity, now, message)
+            if not self.announced:
+                return self._speak(situation, severity, now, message) if now - self.since + 1e-9 >= self.hold_s \
+                    else None
+            if self.reminder_s > 0 and now - self.last_spoken_time + 1e-9 >= self.reminder_s:
+                return self._speak(situation, severity, now, message)
+            return None
+        if self.announced or now - self.since + 1e-9 < self.clear_hold_s:
+            return None
+        if self.spoken_situation != "blocked":  # the all-clear follows a warning; it is not a greeting
             self.announced = True
-            if action is Action.FORWARD and self.last_spoken_action in (None, Action.FORWARD):
-                return None  # the all-clear follows a warning; it is not a greeting
-            self.last_spoken_action, self.last_spoken_time = action, float(now)
-            return message
-        if (self.reminder_s > 0 and severity >= Severity.WARNING
-                and now - self.last_spoken_time + 1e-9 >= self.reminder_s):
-            self.last_spoken_time = float(now)
-            return message
-        return None
+            return None
+        return self._speak(situation, severity, now, message)
 
     def retract(self) -> None:
         """The last offered message was not spoken: offer the current decision again."""
