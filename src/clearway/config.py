@@ -219,7 +219,7 @@ class ReasoningConfig(_Section):
     weight_confidence: float = Field(1.0, ge=0, description="exponent of the confidence in an object's risk")
     language: str = Field("en", description="message vocabulary (clearway.reasoning.messages.VOCABULARY)")
     dwell_s: float = Field(
-        0.5, ge=0, description="a milder, sideways or advisory decision takes over only after it has held this long, s")
+        1.0, ge=0, description="a milder, sideways or advisory decision takes over only after it has held this long, s")
     clear_dwell_s: float = Field(
         0.5, ge=0, description="a go-on decision (path clear, caution, slight step) replaces a warning after this long")
     spoken_names: dict[str, str] = Field(
@@ -231,6 +231,8 @@ class ReasoningConfig(_Section):
     nearfield_range_m: float = Field(2.0, gt=0, description="dense depth nearer than this is an obstacle, metres")
     nearfield_share: float = Field(
         0.25, gt=0, le=1, description="share of a zone's band pixels nearer than nearfield_range_m that blocks it")
+    nearfield_persist_s: float = Field(
+        0.1, ge=0, description="the centre counts as blocked once the near-field check has flagged it this long")
     nearfield_rows: tuple[float, float] = Field(
         (0.35, 0.65), description="band of image rows (fractions of the height) that the near-field check looks at")
 

@@ -313,20 +313,22 @@ class DecisionStabiliser:
       ``clear_dwell_s`` when a go-on decision (path clear, caution, a slight step) replaces a
       warning. Until then the held decision is returned with a ``held:`` reason naming the pending one.
 
-    Go-on decisions count as one kind while they wait (a path that is clear with a slight step aside
-    is still clear), so their mutual flicker does not restart the wait; the latest one is adopted.
-    The clock going backwards (a new source) resets the history.
+    A go-on decision must itself have been proposed on every frame of its wait; another warning
+    takes over once the held one has not been proposed for ``dwell_s`` (the latest one wins), so a
+    flicker between two other decisions cannot keep a stale warning forever. The clock going
+    backwards (a new source) resets the history.
     """
 
-    def __init__(self, dwell_s: float = 0.5, clear_dwell_s: float = 1.0):
+    def __init__(self, dwell_s: float = 1.0, clear_dwell_s: float = 0.5):
         self.dwell_s = float(dwell_s)
         self.clear_dwell_s = float(clear_dwell_s)
         self.reset()
 
     def reset(self) -> None:
         self.current: Decision | None = None
-        self.pending_key: str | None = None
+        self.pending: Decision | None = None
         self.pending_since = float("-inf")
+        self.go_since: float | None = None
         self.last_now = float("-inf")
 
     def update(self, decision: Decision, now: float) -> Decision:
@@ -337,16 +339,24 @@ class DecisionStabiliser:
         cur = self.current
         urgent = decision.severity > cur.severity and decision.severity >= Severity.WARNING if cur else True
         if urgent or decision.action is cur.action:
-            self.current, self.pending_key = decision, None
+            self.current, self.pending, self.go_since = decision, None, None
             return decision
-        key = _dwell_key(decision.action)
-        if key != self.pending_key:
-            self.pending_key, self.pending_since = key, float(now)
-        need = self.clear_dwell_s if key == _GO and _dwell_key(cur.action) != _GO else self.dwell_s
-        held = now - self.pending_since
+        if self.pending is None:
+            self.pending_since = float(now)  # first frame that proposed something else
+        go = _dwell_key(decision.action) == _GO
+        if not go:
+            self.go_since = None
+        elif self.go_since is None or self.pending is None:
+            self.go_since = float(now)  # start of the current run of go-on proposals
+        self.pending = cand = decision
+        if go:  # a go-on decision must itself have held
+            need = self.clear_dwell_s if _dwell_key(cur.action) != _GO else self.dwell_s
+            held = now - self.go_since
+        else:  # another warning: the held one has not been proposed for dwell_s
+            need, held = self.dwell_s, now - self.pending_since
         if held + 1e-9 >= need:
-            self.current, self.pending_key = decision, None
-            return decision
+            self.current, self.pending, self.go_since = cand, None, None
+            return cand
         return Decision(cur.action, cur.message,
-                        (*cur.reasons, f"held: {decision.rule} ({decision.action.value}) pending "
+                        (*cur.reasons, f"held: {cand.rule} ({cand.action.value}) pending "
                                        f"{held:.2f} of {need:.2f} s"), cur.severity, cur.rule)

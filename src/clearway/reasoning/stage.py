@@ -30,10 +30,22 @@ class ReasoningStage:
         self.messages = Messages(cfg.language, cfg.spoken_names, cfg.spoken_classes, cfg.spoken_min_conf)
         self.stabiliser = DecisionStabiliser(cfg.dwell_s, cfg.clear_dwell_s)
         self._drop_since: float | None = None
+        self._near_since: float | None = None
 
     def reset(self) -> None:
         self.stabiliser.reset()
         self._drop_since = None
+        self._near_since = None
+
+    def _near_confirmed(self, blocked: bool, now: float) -> bool:
+        """A blocked centre counts once it has been flagged on every frame for ``nearfield_persist_s``:
+        a single-frame spike of the depth network is not a wall."""
+        if not blocked:
+            self._near_since = None
+            return False
+        if self._near_since is None or now < self._near_since:
+            self._near_since = now
+        return now - self._near_since + 1e-9 >= self.config.nearfield_persist_s
 
     def _confirm(self, ground: GroundCheck, now: float) -> GroundCheck:
         """A drop is a feature of the ground that stays in view as the carrier approaches: report it once
@@ -75,9 +87,8 @@ class ReasoningStage:
                 near = nearfield_check(result.depth.metric_m, cfg.nearfield_range_m, cfg.nearfield_share,
                                        cfg.nearfield_rows, cfg.zone_left, cfg.zone_right)
             result.extras["nearfield"] = near.to_dict()
-            proposal = near.proposal()
-            if proposal is not None:
-                result.proposals["nearfield"] = proposal
+            if self._near_confirmed(near.blocked, result.frame.timestamp):
+                result.proposals["nearfield"] = near.proposal()
         with timer(result, "reasoning.zones"):
             objects = classify(result.detections, result.depth, result.frame.width, cfg, result.frame.height)
         if result.detections is not None and len(result.detections):
