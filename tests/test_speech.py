@@ -266,9 +266,10 @@ def test_speech_stage_end_to_end_with_espeak_wav(tmp_path):
     stage = build(cfg)
     said = []
     for i, text in enumerate([A, A, A, B]):  # 0, 1, 2, 3 s
-        action = Action.TURN_LEFT if text == A else Action.TURN_RIGHT
+        # B escalates the blocked situation to CRITICAL: announced at once
+        sev = Severity.WARNING if text == A else Severity.CRITICAL
         r = FrameResult(Frame(np.zeros((8, 8, 3), np.uint8), index=i, timestamp=float(i)),
-                        decision=Decision(action, text, severity=Severity.WARNING))
+                        decision=Decision(Action.TURN_LEFT, text, severity=sev))
         stage(r)
         said.append(r.extras.get("speech", {}).get("say"))
         stage.worker.wait_idle(5)
@@ -320,9 +321,8 @@ def test_pipeline_with_reasoning_and_speech_stages():
     assert all(isinstance(r.detections, Detections) for r in results)
     d = results[0].decision
     assert d.rule == "center_unknown" and d.message == "Person ahead. Distance unknown. Go slowly."
-    # announced once it has held speech.hold_s (0.3 s), then not again
-    assert ["speech" in r.extras for r in results] == [False, False, False, True, False]
-    assert results[3].extras["speech"]["say"] == d.message
+    # "go slowly" is advice while the way is open: the announcement gate does not speak it
+    assert not any("speech" in r.extras for r in results)
 
 
 class _FakeDetector:
