@@ -162,12 +162,11 @@ def test_spoken_messages_matches_the_speech_stage():
 
 def test_walker_vocabulary_never_says_giraffe_or_train():
     cfg = load_config(preset="glasses")
-    stage = build(cfg)
     near = np.full((H, W), 1.2, np.float32)  # every box is 1.2 m away (metric depth)
     depth = DepthMap(np.full((H, W), 0.8, np.float32), metric_m=near)
     said = {}
     for cls, conf in (("giraffe", 0.9), ("train", 0.9), ("person", 0.9), ("person", 0.4), ("car", 0.8)):
-        stage.reset()
+        stage = build(cfg)
         cid = {v: k for k, v in NAMES.items()}[cls]
         r = FrameResult(frame(0, 0.0), detections=dets([[280, 60, 360, 300]], [cid], [conf]), depth=depth)
         stage(r)
@@ -448,3 +447,52 @@ def test_eval_guidance_cli_on_predictions(tmp_path):
     assert (tmp_path / "rep" / "report.md").is_file() and (tmp_path / "rep" / "00_guidance_timeline.png").is_file()
     bad = CliRunner().invoke(cli, ["eval", "guidance", str(csv), "--no-progress"])
     assert bad.exit_code != 0 and "--source VIDEO" in bad.output
+
+
+# --------------------------------------------------------------------------- real footage
+
+
+@pytest.fixture
+def shared_models(monkeypatch):
+    from conftest import shared_path
+
+    monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))
+
+
+def test_no_drop_alarm_on_flat_roads_with_monocular_depth(shared_models):
+    """Highway stills and KITTI frames with the desktop preset and FastDepth (the issue's ``--depth`` run)."""
+    from clearway.eval.guidance import read_highway_stills, read_kitti_guidance, run_images
+
+    from conftest import shared_path
+
+    cfg = load_config(preset="desktop", overrides={"depth": {"enabled": True, "model": "clearway-fastdepth-224",
+                                                             "normalise": "percentile"}})
+    labels = (read_highway_stills(shared_path("data", "guidance", "udacity_highway_stills"))
+              + read_kitti_guidance(shared_path("data", "depth", "kitti_object")))
+    labels = [type(lab)(i, lab.unsafe, lab.free_side, lab.drop, image=lab.image) for i, lab in enumerate(labels)]
+    results = run_images(cfg, labels, progress=False)
+    rules = {lab.image.name: results[lab.frame].decision.rule for lab in labels}
+    # before: 3 of the 11 flat-road frames said "Stop. Drop ahead." (the seed strip rule)
+    assert [k for k, v in rules.items() if v == "ground_hazard"] == []
+    assert not any(w.kind == "ground_drop" for r in results.values() for w in r.warnings)
+
+
+@pytest.mark.slow
+def test_walk_glasses_guidance_meets_the_issue_targets(shared_models):
+    """The labelled walk, glasses preset, end to end: FSR <= 5 %, FUR <= 25 %, <= 12 spoken messages
+    per minute, <= 1 decision change per 2 s, no drop alarm on flat frames."""
+    from clearway.eval.guidance import run_guidance
+
+    from conftest import shared_path
+
+    cfg = load_config(preset="glasses", overrides={"speech": {"backend": "none"}})
+    r = run_guidance(shared_path("data", "guidance", "walk_labels.csv"), cfg,
+                     source=shared_path("data", "video", "shakib75bd_test_video2.mp4"), progress=False)
+    m = r.metrics
+    # before: FSR 91 %, FUR 21 %, 47 messages (124 / min), 18.5 changes per 10 s
+    assert m["frames"] == 64 and m["excluded_unsure"] == 5
+    assert m["false_safe_rate"] <= 0.05
+    assert m["false_unsafe_rate"] <= 0.25
+    assert m["spoken_per_min"] <= 12
+    assert m["changes_per_10s"] <= 5
+    assert m["drop_alarms_on_flat"] == 0 and m["missed_episodes"] == 0
