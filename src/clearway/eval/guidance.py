@@ -237,7 +237,7 @@ _SIDE_OF_DIRECTION = {"forward": "ahead", "turn_left": "left", "turn_right": "ri
 
 def scene_guidance_labels(scene: Any) -> list[GuidanceLabel]:
     """Guidance labels from a :class:`clearway.synthetic.Scene`'s navigation ground truth."""
-    drop = getattr(getattr(scene, "rules", None), "scenario", None) == "dropoff"
+    drop = "dropoff" in str(getattr(scene, "name", ""))  # the scenario with a descending step: not flat
     return [GuidanceLabel(fr.navigation.frame, not fr.navigation.safe,
                           _SIDE_OF_DIRECTION.get(fr.navigation.direction), None if drop else False)
             for fr in scene.frames]
