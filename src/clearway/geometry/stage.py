@@ -10,7 +10,8 @@ Per frame it fills, on ``result.detections`` (API kept stable for other stages):
   ``data["in_path"]`` (``int8``: 1 in the ego corridor, 0 not, -1 unknown) and, for tracked objects,
   ``data["ttc_s"]`` (scale-change TTC, seconds; ``NaN`` = unknown or not approaching);
 
-and ``result.extras["geometry"]``: the camera model, horizon row / sigma / confidence / cues, and the
+Intrinsics: ``camera.calibration``, else ``stereo.calibration`` (the rig's left camera), else
+``camera.focal_px`` / ``camera.hfov_deg``. And ``result.extras["geometry"]``: the camera model, horizon row / sigma / confidence / cues, and the
 corridor. Sub-timings ``geometry.horizon`` and ``geometry.objects``.
 """
 
@@ -36,6 +37,10 @@ class GeometryStage:
     name = "geometry"
 
     def __init__(self, config: Config):
+        if not config.camera.calibration and config.stereo.calibration and not config.camera.focal_px:
+            # a stereo rig's left camera is the monocular camera too
+            config = config.model_copy(update={"camera": config.camera.model_copy(
+                update={"calibration": config.stereo.calibration})})
         self.config = config
         cam = config.camera
         # start-up check of the camera model (errors name the key); the frame size is known only later,

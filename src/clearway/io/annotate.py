@@ -5,7 +5,9 @@ modified. Colours (BGR): green = safe / far, amber = caution / mid, red = warnin
 
 * boxes: coloured by the object's collision warning level if it has one, else by its
   distance tier (``detections.data["tier"]``: ``"near"``/``"mid"``/``"far"`` or 2/1/0),
-  labelled ``"<class> <conf> <distance m>"``;
+  labelled ``"<class> <conf> <distance m>"``, or with geometry ``"<class> <conf> Z<z>+-<sigma>m X<x>"``
+  (metres, ego frame) and ``PATH`` for objects in the ego corridor;
+* geometry (``extras["geometry"]``): the horizon as a cyan line, the metric ego corridor on the ground;
 * the obstacle grid: cell lines over the frame, occupied cells tinted red;
 * a depth (nearness, 1 = near) or disparity colour-map inset in the top-right corner;
 * the decision text at the bottom, coloured by severity; the FPS at the top-left.
@@ -76,7 +78,15 @@ def box_label(detections: Detections, i: int) -> str:
     label = f"{names[i]} {float(detections.confidence[i]):.2f}"
     if detections.track_id is not None and detections.track_id[i] >= 0:
         label = f"#{int(detections.track_id[i])} " + label
-    if detections.distance_m is not None and math.isfinite(float(detections.distance_m[i])):
+    xyz = detections.xyz_m
+    if xyz is not None and np.isfinite(xyz[i]).all():
+        sig = detections.xyz_sigma_m
+        pm = f"+-{float(sig[i, 2]):.1f}" if sig is not None and math.isfinite(float(sig[i, 2])) else ""
+        label += f" Z{float(xyz[i, 2]):.1f}{pm}m X{float(xyz[i, 0]):+.1f}"
+        in_path = detections.data.get("in_path")
+        if in_path is not None and int(in_path[i]) == 1:
+            label += " PATH"
+    elif detections.distance_m is not None and math.isfinite(float(detections.distance_m[i])):
         label += f" {float(detections.distance_m[i]):.1f}m"
     return label
 
@@ -95,6 +105,48 @@ def _detections_into(out: np.ndarray, detections: Detections | None, warnings: A
         x1, y1, x2, y2 = (round(float(v)) for v in detections.xyxy[i])
         cv2.rectangle(out, (x1, y1), (x2, y2), colour, 2)
         _text(out, box_label(detections, i), (x1 + 2, max(15, y1 - 4)), colour, 0.45)  # keep it in the frame
+    return out
+
+
+def draw_geometry(image: np.ndarray, geometry: dict | None, alpha: float = 0.25) -> np.ndarray:
+    """The horizon (cyan line) and the metric ego corridor on the ground (tinted) from ``extras["geometry"]``."""
+    return _geometry_into(as_bgr(image), geometry, alpha)
+
+
+def _geometry_into(out: np.ndarray, geometry: dict | None, alpha: float = 0.25) -> np.ndarray:
+    cv2 = _cv2()
+    if not geometry or "camera" not in geometry:
+        return out
+    from ..geometry.camera import CameraModel
+    from ..geometry.ground import ground_distance
+
+    c = geometry["camera"]
+    h, w = out.shape[:2]
+    try:
+        cam = CameraModel(c["fx"], c["fy"], c["cx"], c["cy"], int(c["size"][0]), int(c["size"][1]), c["height_m"],
+                          math.radians(c["pitch_deg"])).scaled(w, h)
+    except Exception:  # a malformed record is not worth a failed frame
+        return out
+    row = cam.horizon_row
+    if 0 <= row < h:
+        cv2.line(out, (0, round(row)), (w - 1, round(row)), (255, 255, 0), 1, cv2.LINE_AA)
+    corr = geometry.get("corridor")
+    if corr:
+        z_near = float(ground_distance(cam, np.array([h - 1.0]))[0])
+        if math.isfinite(z_near):
+            z_far = max(z_near + 0.5, min(float(corr.get("range_m", 60.0)), 60.0))
+            z = np.geomspace(z_near, z_far, 16)
+            lo = corr["centre_m"] - corr["half_width_m"]
+            hi = corr["centre_m"] + corr["half_width_m"]
+            ul, vl = cam.project(np.full_like(z, lo), np.full_like(z, cam.height_m), z)
+            ur, vr = cam.project(np.full_like(z, hi), np.full_like(z, cam.height_m), z)
+            pts = np.concatenate([np.stack([ul, vl], 1), np.stack([ur, vr], 1)[::-1]])
+            if np.isfinite(pts).all():
+                pts = np.clip(pts, -4 * w, 4 * w).round().astype(np.int32)
+                layer = out.copy()
+                cv2.fillPoly(layer, [pts], (255, 200, 0))
+                cv2.addWeighted(layer, alpha, out, 1 - alpha, 0, dst=out)
+                cv2.polylines(out, [pts], True, (255, 200, 0), 1, cv2.LINE_AA)
     return out
 
 
@@ -196,6 +248,7 @@ def annotate(result: FrameResult, fps: float | None = None, inset: str = "auto")
     """The full overlay of one result: grid, boxes, inset, decision and FPS (a new BGR image)."""
     out = as_bgr(result.frame.image)  # the only copy; everything below draws into it
     _grid_into(out, result.grid)
+    _geometry_into(out, result.extras.get("geometry"))
     _detections_into(out, result.detections, result.warnings)
     _inset_into(out, result.depth, result.disparity, inset)
     _decision_into(out, result.decision)
