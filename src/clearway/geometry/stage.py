@@ -10,9 +10,11 @@ Per frame it fills, on ``result.detections`` (API kept stable for other stages):
   ``data["in_path"]`` (``int8``: 1 in the ego corridor, 0 not, -1 unknown) and, for tracked objects,
   ``data["ttc_s"]`` (scale-change TTC, seconds; ``NaN`` = unknown or not approaching);
 
-Intrinsics: ``camera.calibration``, else ``stereo.calibration`` (the rig's left camera), else
-``camera.focal_px`` / ``camera.hfov_deg``. And ``result.extras["geometry"]``: the camera model, horizon row / sigma / confidence / cues, and the
+and ``result.extras["geometry"]``: the camera model, horizon row / sigma / confidence / cues, and the
 corridor. Sub-timings ``geometry.horizon`` and ``geometry.objects``.
+
+Intrinsics: ``camera.calibration``, else ``stereo.calibration`` (the rig's left camera), else
+``camera.focal_px`` / ``camera.hfov_deg``.
 """
 
 from __future__ import annotations
