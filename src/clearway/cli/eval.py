@@ -55,7 +55,8 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 
 
 @click.command(name="eval")
-@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene", "distance"]))
+@click.argument("kind", type=click.Choice(["grid", "navigation", "depth", "detection", "stereo", "scene", "distance",
+                                                  "ttc"]))
 @click.argument("data", type=click.Path())
 @click.option("--model", default=None,
               help="model name or path (depth, detection; stereo: detector for per-object distances)")
@@ -88,7 +89,8 @@ def _frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]
 def command(kind, data, model, predictions, source, conf, fmt, num_disparities, scaling, include_unregistered,
             depth_model, boxes, limit, report_dir, json_out, progress,
             config_path, preset, overrides) -> None:
-    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene, distance) on the labelled DATA."""
+    """Evaluate KIND (grid, navigation, depth, detection, stereo, scene, distance, ttc) on the labelled DATA
+    (``ttc``: DATA is ``synthetic``, the rendered approach scenarios)."""
     from ..eval import labels as L
     from ..eval import report as R
     from ..eval import runners
@@ -116,6 +118,10 @@ def command(kind, data, model, predictions, source, conf, fmt, num_disparities, 
             nd = int(nd)
         evals = [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
                                      num_disparities=nd)]
+    elif kind == "ttc":
+        from ..eval.ttc import eval_ttc
+
+        evals = [eval_ttc(progress)]
     elif kind == "distance":
         from ..eval.distance import eval_distance
 

@@ -218,6 +218,10 @@ def section(result: EvalResult) -> str:
         from .distance import section as distance_section
 
         return distance_section(result)
+    elif result.kind == "ttc":
+        from .ttc import section as ttc_section
+
+        return ttc_section(result)
     else:
         lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
     if result.notes:
