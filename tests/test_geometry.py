@@ -237,3 +237,31 @@ def test_stage_gives_unknown_distance_above_the_horizon():
     stage(r)
     assert np.isnan(r.detections.distance_m[0]) and r.detections.data["in_path"][0] == -1
     assert r.to_dict()["detections"][0]["distance_m"] is None
+
+
+# --------------------------------------------------------------------------- batched TTC = scalar TTC
+
+
+@settings(max_examples=80, deadline=None)
+@given(k=st.integers(2, 8), seed=st.integers(0, 10_000))
+def test_batched_theil_sen_ttc_equals_the_collision_stage_reference(k, seed):
+    from clearway.geometry.ttc import batch_ttc
+    from clearway.stereo.collision import time_to_collision
+
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.random(k)) * 2
+    y = rng.random(k)
+    ref = time_to_collision(t, y, 3)
+    pad = np.full(8 - k, np.nan)
+    order = rng.permutation(8)  # a ring buffer holds the samples in any order
+    got = batch_ttc(np.concatenate([t, pad])[order][None], np.concatenate([y, pad])[order][None], 3)[0]
+    assert (math.isnan(ref) and math.isnan(got)) or got == pytest.approx(ref, rel=1e-9)
+
+
+def test_scale_ttc_receding_and_untracked():
+    from clearway.geometry import ScaleTTC
+
+    est = ScaleTTC(min_samples=3)
+    for i in range(6):
+        out = est.update(np.array([4, -1]), np.array([100.0 / (1 + 0.1 * i), 50.0]), i * 0.1)
+    assert out[0] == math.inf and math.isnan(out[1])

@@ -19,6 +19,7 @@ MODULES = (
     "clearway.depth.benchmarks",
     "clearway.stereo.benchmarks",
     "clearway.reasoning.benchmarks",
+    "clearway.geometry.benchmarks",
     "clearway.io.benchmarks",
 )
 

@@ -16,6 +16,7 @@ Each estimate is ``(Z, sigma)`` in metres per object (``NaN`` = not available). 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,48 +24,52 @@ import numpy as np
 CONFLICT_SIGMAS = 3.0
 
 
+def combine_one(z: Sequence[float], s: Sequence[float]) -> tuple[float, float, bool]:
+    """The rule above for one object: ``(Z, sigma, conflict)`` from its estimates (NaN = absent)."""
+    est = [(zi, si) for zi, si in zip(z, s) if zi == zi and si == si and zi > 0 and si > 0 and zi != math.inf]
+    if not est:
+        return math.nan, math.nan, False
+    if len(est) == 1:
+        return est[0][0], est[0][1], False
+    if len(est) == 2:  # the common case, written out
+        (z1, s1), (z2, s2) = est
+        if abs(z1 - z2) <= CONFLICT_SIGMAS * math.sqrt(s1 * s1 + s2 * s2):
+            w1, w2 = 1.0 / (s1 * s1), 1.0 / (s2 * s2)
+            return (w1 * z1 + w2 * z2) / (w1 + w2), 1.0 / math.sqrt(w1 + w2), False
+        zn, sn = (z1, s1) if z1 <= z2 else (z2, s2)
+        return zn, max(sn, abs(z1 - z2) / 2.0), True
+    if len(est) > 1:
+        k = CONFLICT_SIGMAS
+        cons = [[abs(zi - zj) <= k * math.sqrt(si * si + sj * sj) for zj, sj in est] for zi, si in est]
+        support = [sum(row) for row in cons]
+        if min(support) < len(est):  # some pair disagrees
+            best = max(range(len(est)), key=lambda i: (support[i], -est[i][0]))
+            if support[best] == 1:  # no majority: the nearest, sigma widened to half the spread
+                zn, sn = min(est)
+                return zn, max(sn, (max(e[0] for e in est) - zn) / 2.0), True
+            est = [e for e, ok in zip(est, cons[best]) if ok]
+            conflict = True
+        else:
+            conflict = False
+    else:
+        conflict = False
+    w = [1.0 / (si * si) for _, si in est]
+    wsum = sum(w)
+    return sum(wi * zi for wi, (zi, _) in zip(w, est)) / wsum, 1.0 / math.sqrt(wsum), conflict
+
+
 def combine(estimates: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(Z, sigma, conflict)``: per-object combined distance, its sigma and a conflict flag.
 
-    Objects with no estimate get ``NaN`` for both.
+    Objects with no estimate get ``NaN`` for both. (A loop over objects: for the 1-50 objects of a
+    frame, scalar maths is several times faster than numpy's per-call overhead.)
     """
     if not estimates:
         raise ValueError("combine needs at least one estimate")
-    z = np.stack([np.asarray(e[0], np.float64) for e in estimates])
-    s = np.stack([np.asarray(e[1], np.float64) for e in estimates])
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(z) & np.isfinite(s) & (s > 0) & (z > 0)
-    zf = np.where(ok, z, 0.0)
-    sf = np.where(ok, s, 1.0)
-    if len(z) > 1:
-        # (K, K, N) pairwise consistency among available estimates
-        cons = (np.abs(zf[:, None] - zf[None, :]) <= CONFLICT_SIGMAS * np.sqrt(sf[:, None] ** 2 + sf[None, :] ** 2))
-        cons &= ok[:, None] & ok[None, :]
-        support = cons.sum(axis=1)  # (K, N), 0 where unavailable
-        # best-supported estimate; ties to the nearer (subtract a tiny nearness bonus)
-        rank = support - zf / (zf.max(axis=0, keepdims=True) + 1.0) * 0.5
-        rank = np.where(ok, rank, -np.inf)
-        best = np.argmax(rank, axis=0)
-        cols = np.arange(z.shape[1])
-        keep = cons[best, :, cols].T  # (K, N): consistent with the best one
-        keep &= ok
-        conflict = (ok & ~keep).any(axis=0)
-    else:
-        keep, conflict = ok, np.zeros(z.shape[1], bool)
-    w = np.where(keep, 1.0 / sf ** 2, 0.0)
-    wsum = w.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        zc = np.where(wsum > 0, (w * zf).sum(axis=0) / wsum, np.nan)
-        sc = np.where(wsum > 0, 1.0 / np.sqrt(wsum), np.nan)
-    if conflict.any():
-        # no majority: every available estimate stands alone; take the nearest, widen its sigma
-        alone = conflict & (keep.sum(axis=0) == 1) & (ok.sum(axis=0) == 2)
-        if alone.any():
-            zn = np.where(ok, z, np.inf)
-            near_i = np.argmin(zn, axis=0)
-            cols = np.arange(z.shape[1])
-            z_near, s_near = zn[near_i, cols], sf[near_i, cols]
-            far = np.where(ok, z, -np.inf).max(axis=0)
-            zc = np.where(alone, z_near, zc)
-            sc = np.where(alone, np.maximum(s_near, (far - z_near) / 2.0), sc)
-    return zc, sc, conflict
+    zs = [np.asarray(e[0], np.float64).tolist() for e in estimates]
+    ss = [np.asarray(e[1], np.float64).tolist() for e in estimates]
+    out = [combine_one(zi, si) for zi, si in zip(zip(*zs), zip(*ss))]
+    if not out:
+        return np.zeros(0), np.zeros(0), np.zeros(0, bool)
+    z, s, c = zip(*out)
+    return np.array(z, np.float64), np.array(s, np.float64), np.array(c, bool)

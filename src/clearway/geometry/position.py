@@ -22,15 +22,16 @@ object's flank, so that edge is limited to ``outer edge -/+ class width`` when a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .camera import CameraModel
-from .combine import combine
-from .ground import ground_distance_sigma
-from .priors import priors_for, size_distance
+from .combine import CONFLICT_SIGMAS, combine_one
+from .ground import MIN_DENOM
+from .priors import HEIGHT_PRIORS
 
 WIDTH_PRIORS: dict[str, float] = {
     "person": 0.5, "pedestrian": 0.5, "cyclist": 0.6, "bicycle": 0.6, "motorcycle": 0.8, "car": 1.8,
@@ -70,59 +71,95 @@ def object_geometry(camera: CameraModel, xyxy: np.ndarray, class_names: Sequence
     """Distances, positions and footprints of boxes ``xyxy`` (pixels of ``camera``'s image).
 
     ``row_sigma_px`` and ``horizon_sigma_px`` are in pixels of this image; ``extra`` are further
-    ``(Z, sigma)`` estimates (metres) combined with the monocular ones.
+    ``(Z, sigma)`` estimates (metres) combined with the monocular ones. The maths is that of
+    :func:`.ground.ground_distance_sigma`, :func:`.priors.size_distance` and :func:`.combine.combine`,
+    written as one scalar loop (a frame has 1-50 objects, where numpy's per-call cost dominates).
     """
-    xyxy = np.asarray(xyxy, np.float64).reshape(-1, 4)
-    n = len(xyxy)
-    x1, y1, x2, y2 = xyxy.T
-    w, h = camera.width, camera.height
-    cut_bottom = y2 >= h - border_px
-    cut_top = y1 <= border_px - 1.0 + 1e-9
-    truncated = cut_bottom | cut_top | (x1 <= border_px - 1.0 + 1e-9) | (x2 >= w - border_px)
-
-    zg, sg = ground_distance_sigma(camera, y2, row_sigma_px, horizon_sigma_px, height_sigma_m)
-    # bottom cut by the frame: the contact is below the image, nearer than the bottom row's ground
-    sg = np.where(cut_bottom, zg, sg)
-    names = [str(c).lower() for c in class_names]
-    if size_prior and n:
-        hp, hs = priors_for(names, priors)
-        zs, ss = size_distance(camera, y2 - y1, hp, hs, row_sigma_px)
-        bad = cut_top | cut_bottom
-        zs = np.where(bad, np.nan, zs)
-        ss = np.where(bad, np.nan, ss)
-    else:
-        zs = ss = np.full(n, np.nan)
-    z, sigma, _ = combine([(zg, sg), (zs, ss), *extra])
-
-    g_ok, s_ok = np.isfinite(zg), np.isfinite(zs)
-    e_ok = np.zeros(n, bool)
-    for ze, se in extra:
-        e_ok |= np.isfinite(ze) & np.isfinite(se)
-    method = np.full(n, "none", dtype=object)
-    method[g_ok] = "ground"
-    method[s_ok & ~g_ok] = "size"
-    method[g_ok & s_ok] = "ground+size"
-    method[cut_bottom & g_ok & ~s_ok] = "truncated"
-    method[e_ok] = "fused"
-    method[~np.isfinite(z)] = "none"
-
-    # rays through the box centre and the bottom corners, scaled to forward distance z
-    a_c, b_c, c_c = camera.rays((x1 + x2) * 0.5, (y1 + y2) * 0.5)
-    a_l, _, c_l = camera.rays(x1, y2)
-    a_r, _, c_r = camera.rays(x2, y2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        X = z * a_c / c_c
-        Y = z * b_c / c_c
-        xl = z * a_l / c_l
-        xr = z * a_r / c_r
-        rel = sigma / z
-    width = np.array([WIDTH_PRIORS.get(nm, np.nan) for nm in names], np.float64) if n else np.zeros(0)
-    has_w = np.isfinite(width)
-    # box wholly right of the centre: its left edge may be the flank; limit it to outer edge - width
-    right_side = has_w & (a_l > 0)
-    left_side = has_w & (a_r < 0)
-    xl = np.where(right_side, np.maximum(xl, xr - width), xl)
-    xr = np.where(left_side, np.minimum(xr, xl + width), xr)
-    xyz = np.stack([X, Y, z], axis=1) if n else np.zeros((0, 3))
-    xyz_sigma = np.stack([np.abs(X) * rel, np.abs(Y) * rel, sigma], axis=1) if n else np.zeros((0, 3))
-    return ObjectGeometry(z, sigma, xyz, xyz_sigma, xl, xr, zg, sg, zs, ss, method, truncated)
+    boxes = np.asarray(xyxy, np.float64).reshape(-1, 4).tolist()
+    n = len(boxes)
+    table = HEIGHT_PRIORS if not priors else {**HEIGHT_PRIORS, **{k.lower(): (float(v[0]), float(v[1]))
+                                                                   for k, v in priors.items()}}
+    ex = [(np.asarray(ze, np.float64).tolist(), np.asarray(se, np.float64).tolist()) for ze, se in extra]
+    fx, fy, cx, cy, hc = camera.fx, camera.fy, camera.cx, camera.cy, camera.height_m
+    sp, cp = math.sin(camera.pitch_rad), math.cos(camera.pitch_rad)
+    sv2 = row_sigma_px ** 2 + horizon_sigma_px ** 2
+    rel_h = height_sigma_m / hc
+    sq2r = math.sqrt(2.0) * row_sigma_px
+    w_img, h_img = camera.width, camera.height
+    lo_edge, hi_edge = border_px - 1.0 + 1e-9, border_px
+    nan = math.nan
+    rows: list[tuple] = []
+    methods: list[str] = []
+    truncs: list[bool] = []
+    for i, (x1, y1, x2, y2) in enumerate(boxes):
+        name = str(class_names[i]).lower()
+        cut_b, cut_t = y2 >= h_img - hi_edge, y1 <= lo_edge
+        trunc = cut_b or cut_t or x1 <= lo_edge or x2 >= w_img - hi_edge
+        b = (y2 - cy) / fy
+        down, fwd = b * cp + sp, cp - b * sp
+        if down > MIN_DENOM and fwd > 0:
+            zg = hc * fwd / down
+            if cut_b:  # contact below the frame: the bottom row's ground is an upper bound
+                sg = zg
+            else:
+                dz = hc / (fy * down * down)
+                sg = math.sqrt(dz * dz * sv2 + (zg * rel_h) ** 2)
+        else:
+            zg = sg = nan
+        zs = ss = nan
+        hpx = y2 - y1
+        prior = table.get(name) if size_prior and not (cut_t or cut_b) and hpx > 0.5 else None
+        if prior is not None:
+            zs = fy * prior[0] / hpx
+            ss = zs * math.hypot(prior[1] / prior[0], sq2r / hpx)
+        g_ok, s_ok = zg == zg, zs == zs
+        e_ok = False
+        if not ex:  # the common case (ground + size), written out: see combine_one
+            if g_ok and s_ok:
+                if abs(zg - zs) <= CONFLICT_SIGMAS * math.sqrt(sg * sg + ss * ss):
+                    wg, ws = 1.0 / (sg * sg), 1.0 / (ss * ss)
+                    z, sig = (wg * zg + ws * zs) / (wg + ws), 1.0 / math.sqrt(wg + ws)
+                else:
+                    z, sig = (zg, sg) if zg <= zs else (zs, ss)
+                    sig = max(sig, abs(zg - zs) / 2.0)
+            elif g_ok:
+                z, sig = zg, sg
+            else:
+                z, sig = zs, ss
+        else:
+            zlist, slist = [zg, zs], [sg, ss]
+            for ze, se in ex:
+                zlist.append(ze[i])
+                slist.append(se[i])
+                e_ok = e_ok or (ze[i] == ze[i] and se[i] == se[i])
+            z, sig, _ = combine_one(zlist, slist)
+        if z != z:
+            method = "none"
+        elif e_ok:
+            method = "fused"
+        elif cut_b and g_ok and not s_ok:
+            method = "truncated"
+        else:
+            method = "ground+size" if g_ok and s_ok else ("ground" if g_ok else "size")
+        # rays through the box centre and the bottom corners, scaled to forward distance z
+        ac, bc = ((x1 + x2) * 0.5 - cx) / fx, ((y1 + y2) * 0.5 - cy) / fy
+        fwdc = cp - bc * sp
+        if fwdc > 1e-9 and fwd > 1e-9 and z == z:
+            X, Y = z * ac / fwdc, z * (bc * cp + sp) / fwdc
+            xl, xr = z * (x1 - cx) / fx / fwd, z * (x2 - cx) / fx / fwd
+            wp = WIDTH_PRIORS.get(name)
+            if wp is not None:
+                if x1 > cx:  # wholly right of the centre: the left edge may be the flank
+                    xl = max(xl, xr - wp)
+                elif x2 < cx:
+                    xr = min(xr, xl + wp)
+            rel = sig / z
+            sx, sy = abs(X) * rel, abs(Y) * rel
+        else:
+            X = Y = xl = xr = sx = sy = nan
+        rows.append((X, Y, z, sx, sy, sig, xl, xr, zg, sg, zs, ss))
+        methods.append(method)
+        truncs.append(trunc)
+    a = np.array(rows, np.float64).reshape(n, 12)
+    return ObjectGeometry(a[:, 2], a[:, 5], a[:, 0:3], a[:, 3:6], a[:, 6], a[:, 7], a[:, 8], a[:, 9], a[:, 10],
+                          a[:, 11], np.array(methods, object), np.array(truncs, bool))

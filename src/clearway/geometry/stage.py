@@ -58,6 +58,7 @@ class GeometryStage:
         self.ttc = ScaleTTC(g.ttc_window, g.ttc_min_samples, g.ttc_min_rate,
                             timeout_s=config.collision.track_timeout_s) if g.ttc else None
         self.horizon: HorizonEstimator | None = None
+        self._facts: tuple[CameraModel, dict] | None = None
 
     def camera(self, width: int, height: int) -> CameraModel:
         key = (int(width), int(height))
@@ -73,7 +74,7 @@ class GeometryStage:
         model = self.camera(w, h)
         horizon_sigma = cfg.horizon_sigma_px * k
         dets = result.detections
-        names = [] if dets is None else [str(n) for n in dets.class_name]
+        names = [] if dets is None else [dets.names.get(c, f"class_{c}") for c in dets.class_id.tolist()]
         facts: dict = {}
         if cfg.horizon == "auto":
             with timer(result, "geometry.horizon"):
@@ -92,12 +93,14 @@ class GeometryStage:
                 horizon_sigma = self.horizon.sigma
                 facts["horizon_cues"] = [c.to_dict() for c in cues if c is not None]
                 facts["horizon_confidence"] = round(self.horizon.confidence, 3)
-        facts.update(camera=model.to_dict(), horizon_row=round(model.horizon_row, 2),
-                     horizon_sigma_px=round(horizon_sigma, 2), horizon_source=cfg.horizon,
-                     corridor=self.corridor.to_dict())
-        if model.notes:
-            facts["notes"] = list(model.notes)
-        result.extras["geometry"] = facts
+        if self._facts is None or self._facts[0] is not model:
+            static = {"camera": model.to_dict(), "horizon_row": round(model.horizon_row, 2),
+                      "horizon_sigma_px": round(horizon_sigma, 2), "horizon_source": cfg.horizon,
+                      "corridor": self.corridor.to_dict()}
+            if model.notes:
+                static["notes"] = list(model.notes)
+            self._facts = (model, static)
+        result.extras["geometry"] = {**self._facts[1], **facts}
         if dets is None or len(dets) == 0:
             if self.ttc is not None:
                 self.ttc.update(None, np.zeros(0), float(frame.timestamp))
