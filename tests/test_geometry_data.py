@@ -1,0 +1,141 @@
+"""Geometry on real data (KITTI labels, highway stills) and on synthetic frames with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clearway.config import load_config
+from clearway.geometry import CameraModel, HorizonEstimator, horizon_from_lines, horizon_from_objects
+
+
+def _kitti(shared):
+    return shared("data", "depth", "kitti_object")
+
+
+def _detector(shared):
+    return str(shared("models", "yolov8n_full_integer_quant.tflite"))
+
+
+# --------------------------------------------------------------------------- KITTI distances
+
+
+def test_kitti_label_boxes_distance_within_10_percent(shared):
+    from clearway.eval.distance import eval_distance
+
+    cfg = load_config(overrides=["camera.height_m=1.65", "camera.horizon='auto'"])
+    r = eval_distance(_kitti(shared), cfg, boxes="labels", progress=False)
+    assert r.metrics["matched"] == r.metrics["objects"] == 11
+    assert r.metrics["target"]["median_rel_5_50"] <= 0.10
+    # the label's own z (box centre) is about half a car length beyond what the camera sees
+    car = {t["range_m"][0]: t for t in r.metrics["car"]["geometry_vs_label_z"]}
+    assert car[5.0]["bias"] < -1.0
+
+
+def test_kitti_detector_distances_meet_the_issue_targets(shared):
+    """Done-when of issue #17: left image + calibration only, cars and pedestrians."""
+    from clearway.eval.distance import eval_distance
+
+    cfg = load_config(overrides=["camera.height_m=1.65", "camera.horizon='auto'"])
+    r = eval_distance(_kitti(shared), cfg, detector=_detector(shared), boxes="detector", progress=False)
+    assert r.metrics["matched"] >= 8
+    assert r.metrics["target"]["median_rel_5_50"] <= 0.10
+    assert r.metrics["target"]["mae_20_30"] <= 1.5
+    assert all(i["geometry_m"] is None or i["geometry_m"] > 0 for i in r.items)
+
+
+# --------------------------------------------------------------------------- highway stills: corridor
+
+
+def test_highway_adjacent_lane_cars_are_outside_the_corridor(shared):
+    import cv2
+
+    from clearway.assembly import build_pipeline
+    from clearway.types import Frame
+
+    folder = shared("data", "guidance", "udacity_highway_stills")
+    cfg = load_config(preset="vehicle", overrides=[
+        "stereo.enabled=false", "collision.enabled=false", "detector.track=false",
+        f"detector.model='{_detector(shared)}'"])
+    cars = 0
+    with build_pipeline(cfg) as pipe:
+        for path in sorted(folder.glob("*.jpg")):
+            r = pipe(Frame(cv2.imread(str(path)), 0, 0.0))
+            g = r.extras["geometry"]
+            # no calibration: the horizon is estimated (lines / cars), never the image centre's guess
+            assert g["horizon_source"] == "auto" and g["horizon_cues"]
+            assert 0.5 * r.frame.height < g["horizon_row"] < 0.62 * r.frame.height
+            d = r.detections
+            if not len(d):
+                continue
+            is_car = np.isin(d.class_name, ["car", "truck", "bus"])
+            cars += int(is_car.sum())
+            # in these stills no vehicle is in the ego lane: every one is in another lane
+            assert (d.data["in_path"][is_car] == 0).all(), path.name
+            assert set(d.data["zone"][is_car]) <= {"left", "right"}
+    assert cars >= 5
+
+
+# --------------------------------------------------------------------------- horizon on synthetic frames
+
+
+@pytest.mark.parametrize("pitch_deg", [-4.0, 0.0, 3.0, 8.0])
+def test_horizon_from_lane_lines_with_known_pitch(pitch_deg):
+    import cv2
+
+    cam = CameraModel.from_fov(70, 640, 360, 1.5, math.radians(pitch_deg))
+    img = np.full((360, 640, 3), 60, np.uint8)
+    z = np.array([2.0, 80.0])
+    for x in (-5.4, -1.8, 1.8, 5.4):  # lane markings on a flat road
+        u, v = cam.project(np.array([x, x]), np.array([1.5, 1.5]), z)
+        cv2.line(img, (round(u[0]), round(v[0])), (round(u[1]), round(v[1])), (255, 255, 255), 3)
+    cue = horizon_from_lines(img)
+    assert cue is not None
+    assert cue.row == pytest.approx(cam.horizon_row, abs=3.0)
+
+
+@pytest.mark.parametrize("pitch_deg", [-3.0, 0.0, 5.0])
+def test_horizon_from_people_with_known_pitch(pitch_deg):
+    cam = CameraModel.from_fov(70, 640, 360, 1.6, math.radians(pitch_deg))
+    boxes = []
+    for x, z in ((-2.0, 6.0), (1.0, 9.0), (3.0, 15.0), (-1.0, 25.0)):
+        u, v = cam.project(np.array([x, x]), np.array([1.6, 1.6 - 1.70]), np.array([z, z]))
+        boxes.append([u[0] - 8, v[1], u[0] + 8, v[0]])
+    cue = horizon_from_objects(np.array(boxes), ["person"] * 4, 1.6, 360)
+    assert cue.row == pytest.approx(cam.horizon_row, abs=2.0)
+
+
+def test_horizon_estimator_smooths_and_falls_back():
+    from clearway.geometry import HorizonCue
+
+    est = HorizonEstimator(prior_row=180.0, prior_sigma=8.0, rate_px_s=18.0)
+    assert est.update(0.0, []) == 180.0 and est.confidence == 0.0
+    for i in range(1, 11):
+        est.update(i * 0.1, [HorizonCue(200.0, 3.0, 4, "lines")])
+    assert est.row == pytest.approx(200.0, abs=1.0) and est.confidence > 0.5
+    # an outlier moves it little
+    before = est.row
+    est.update(1.1, [HorizonCue(120.0, 3.0, 1, "objects")])
+    assert abs(est.row - before) < 8.0
+    # a minute without cues: back to the configured horizon, confidence gone
+    est.update(61.1, [])
+    assert est.row == pytest.approx(180.0, abs=0.5) and est.confidence < 0.05
+
+
+# --------------------------------------------------------------------------- TTC on rendered approaches
+
+
+@pytest.mark.parametrize("name", ["approach_parked", "receding", "adjacent_lane"])
+def test_ttc_and_warning_on_synthetic_clips(name):
+    from clearway.eval.ttc import run_scenario, scenarios
+
+    sc = next(s for s in scenarios() if s.name == name)
+    r = run_scenario(sc)
+    assert r["warned"] == sc.expect_warning
+    if name == "approach_parked":
+        assert r["median_rel"] <= 0.15
+        assert r["first_warning_gt_ttc_s"] <= 2.5
+    if name == "adjacent_lane":  # it grows like an approach but is out of the corridor
+        assert r["scored"] > 10 and r["median_rel"] <= 0.15
