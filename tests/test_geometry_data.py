@@ -139,3 +139,50 @@ def test_ttc_and_warning_on_synthetic_clips(name):
         assert r["first_warning_gt_ttc_s"] <= 2.5
     if name == "adjacent_lane":  # it grows like an approach but is out of the corridor
         assert r["scored"] > 10 and r["median_rel"] <= 0.15
+
+
+# --------------------------------------------------------------------------- end to end: CLI, JSONL, video frame
+
+
+def test_run_kitti_frame_end_to_end_jsonl_and_annotation(shared, tmp_path):
+    import json
+
+    import cv2
+    import jsonschema
+    from click.testing import CliRunner
+
+    from clearway.cli.main import cli
+    from clearway.io.outputs import record_schema
+
+    kitti = _kitti(shared)
+    out = tmp_path / "out.jsonl"
+    res = CliRunner().invoke(cli, [
+        "run", str(kitti / "image_2" / "000008.png"), "--no-progress", "--set", "source.target_width=640",
+        "--set", f"detector.model='{_detector(shared)}'", "--set", "detector.enabled=true",
+        "--set", "camera.enabled=true", "--set", f"camera.calibration='{kitti / 'calib' / '000008.txt'}'",
+        "--set", "camera.image_size=[1242, 375]", "--set", "camera.height_m=1.65",
+        "--set", "geometry.corridor='vehicle'", "--jsonl", str(out)])
+    assert res.exit_code == 0, res.output
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    validator = jsonschema.Draft202012Validator(record_schema())
+    frames = [r for r in records if r["kind"] == "frame"]
+    for r in records:
+        validator.validate(r)
+    dets = frames[0]["detections"]
+    cars = [d for d in dets if d["class_name"] == "car" and d["xyz_m"] is not None]
+    assert len(cars) >= 4
+    # the labelled cars of 000008 are 5.9-31 m away (near faces); nearer boxes are lower in the image
+    z = sorted(d["xyz_m"][2] for d in cars)
+    assert 4.0 < z[0] < 8.0 and z[-1] < 60.0
+    assert all(d["xyz_sigma_m"][2] > 0 and d["in_path"] in (0, 1) for d in cars)
+    geo = frames[0]["extras"]["geometry"]
+    assert geo["camera"]["size"] == [640, 193] and geo["horizon_row"] == pytest.approx(172.854 * 640 / 1242, abs=0.5)
+
+    from clearway.io.annotate import annotate
+    from clearway.types import Frame, FrameResult
+
+    rec = frames[0]
+    result = FrameResult.from_dict(rec, cv2.resize(cv2.imread(str(kitti / "image_2" / "000008.png")), (640, 193)))
+    img = annotate(result)
+    assert img.shape == (193, 640, 3)
+    assert result.detections.xyz_m is not None and isinstance(result.frame, Frame)
