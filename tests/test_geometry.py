@@ -265,3 +265,52 @@ def test_scale_ttc_receding_and_untracked():
     for i in range(6):
         out = est.update(np.array([4, -1]), np.array([100.0 / (1 + 0.1 * i), 50.0]), i * 0.1)
     assert out[0] == math.inf and math.isnan(out[1])
+
+
+# --------------------------------------------------------------------------- sensors: stereo, depth model
+
+
+def test_two_monocular_cues_never_outvote_stereo():
+    cam = kitti_camera()
+    # a car whose ground contact and size both say ~6 m; stereo (sigma 2 cm) says 3.6 m
+    f, hc = KITTI_F, 1.65
+    y2 = KITTI_CY + f * hc / 6.0
+    box = np.array([[700.0, y2 - f * 1.52 / 6.0, 900.0, y2]])
+    alone = object_geometry(cam, box, ["car"])
+    assert alone.distance_m[0] == pytest.approx(6.0, rel=0.02)
+    fused = object_geometry(cam, box, ["car"], extra=[(np.array([3.6]), np.array([0.02]))])
+    assert fused.distance_m[0] == pytest.approx(3.6, abs=0.01)
+    assert fused.method[0] == "fused"
+    # consistent stereo refines the estimate
+    fused = object_geometry(cam, box, ["car"], extra=[(np.array([6.05]), np.array([0.05]))])
+    assert fused.distance_m[0] == pytest.approx(6.05, abs=0.02) and fused.sigma_m[0] < alone.sigma_m[0]
+
+
+def _stage_with_depth(metric_scale: float):
+    from clearway.types import DepthMap
+
+    stage = _stage("source.target_width=640")
+    cam = stage.camera(640, 360)
+    vv, _ = np.mgrid[0:360, 0:640].astype(np.float64)
+    ground = ground_distance(cam, vv.ravel()).reshape(360, 640)
+    metric = (ground / metric_scale).astype(np.float32)  # a depth model off by metric_scale on the ground
+    u, v = cam.project(np.array([0.0]), np.array([1.5]), np.array([10.0]))
+    h = cam.fy * 1.70 / 10.0
+    box = [u[0] - 10, v[0] - h, u[0] + 10, v[0]]
+    metric[int(v[0] - h):int(v[0]), int(u[0] - 10):int(u[0] + 10)] = 10.0 / metric_scale
+    r = FrameResult(Frame(np.zeros((360, 640, 3), np.uint8)))
+    r.depth = DepthMap(np.zeros((360, 640), np.float32), metric_m=np.nan_to_num(metric, nan=np.nan))
+    r.detections = Detections([box], [0.9], [0], {0: "person"})
+    stage(r)
+    return r
+
+
+def test_depth_model_is_used_only_when_it_agrees_with_the_ground_plane():
+    ok = _stage_with_depth(1.0)
+    assert ok.extras["geometry"]["depth_ground_scale"] == pytest.approx(1.0, abs=0.01)
+    assert ok.detections.data["distance_method"][0] == "fused"
+    # an indoor model on a road: 4x too near everywhere -> not trusted, geometry alone
+    bad = _stage_with_depth(4.0)
+    assert bad.extras["geometry"]["depth_ground_scale"] == pytest.approx(4.0, rel=0.01)
+    assert bad.detections.data["distance_method"][0] == "ground+size"
+    assert bad.detections.distance_m[0] == pytest.approx(10.0, rel=0.02)

@@ -132,7 +132,8 @@ def camera_from_config(cfg, frame_size: tuple[int, int] | None = None) -> Camera
 
     Intrinsics: ``calibration`` (left camera; a KITTI object file has no image size: ``image_size``
     is used when set, else the frame is assumed to be at the calibrated size when its centre lies
-    within 10 % of the principal point, else a size of ``2 * (cx, cy) + 1`` is assumed and noted),
+    within 10 % of the principal point, else a width of ``2 cx + 1`` with the frame's aspect is
+    assumed and noted),
     else ``focal_px``, else ``hfov_deg``. The horizon: ``horizon_row`` > ``horizon_y`` > ``pitch_deg``.
     Raises :class:`ConfigError` naming the key for a missing or impossible model.
     """
@@ -150,10 +151,11 @@ def camera_from_config(cfg, frame_size: tuple[int, int] | None = None) -> Camera
             size = cal.image_size
         elif fw is not None and abs((fw - 1) / 2 - cx) < 0.1 * fw and abs((fh - 1) / 2 - cy) < 0.15 * fh:
             size = (fw, fh)
-        else:
-            size = (round(2 * cx + 1), round(2 * cy + 1))
+        else:  # square pixels: the frame's aspect, the width that centres the principal point
+            width = round(2 * cx + 1)
+            size = (width, round(width * fh / fw) if fw else round(2 * cy + 1))
             notes.append(f"calibration has no image size; assumed {size[0]}x{size[1]} from the principal point "
-                         "(set camera.image_size)")
+                         "and the frame's aspect (set camera.image_size)")
         model = CameraModel(fx, fy, cx, cy, int(size[0]), int(size[1]), cfg.height_m,
                             math.radians(cfg.pitch_deg), cfg.lateral_offset_m, source=str(cfg.calibration),
                             notes=tuple(notes))

@@ -10,7 +10,10 @@ every object:
 * **size prior**: ``Z = fy * H_class / h_px`` for classes with a prior (:mod:`.priors`), unless the
   box is cut by the top or bottom border;
 * **other sensors**: optional ``(Z, sigma)`` arrays (stereo, depth model) passed in ``extra``;
-* :func:`.combine.combine` merges what exists by inverse variance.
+* the rule of :mod:`.combine` merges what exists, in two tiers: ground contact and size prior first
+  (they share the horizon, which is itself estimated from object sizes, so they are not independent
+  votes), then that monocular estimate as **one** sensor beside stereo and the depth model. So two
+  monocular cues never outvote stereo; a two-sensor conflict resolves to the nearer.
 
 Outputs (``ObjectGeometry``) are in the level ego frame: ``xyz_m[:, 0]`` X right, ``[:, 1]`` Y down
 (camera at 0, ground at ``+height_m``), ``[:, 2]`` Z forward, of the point of the box centre at the
@@ -113,21 +116,22 @@ def object_geometry(camera: CameraModel, xyxy: np.ndarray, class_names: Sequence
             zs = fy * prior[0] / hpx
             ss = zs * math.hypot(prior[1] / prior[0], sq2r / hpx)
         g_ok, s_ok = zg == zg, zs == zs
-        e_ok = False
-        if not ex:  # the common case (ground + size), written out: see combine_one
-            if g_ok and s_ok:
-                if abs(zg - zs) <= CONFLICT_SIGMAS * math.sqrt(sg * sg + ss * ss):
-                    wg, ws = 1.0 / (sg * sg), 1.0 / (ss * ss)
-                    z, sig = (wg * zg + ws * zs) / (wg + ws), 1.0 / math.sqrt(wg + ws)
-                else:
-                    z, sig = (zg, sg) if zg <= zs else (zs, ss)
-                    sig = max(sig, abs(zg - zs) / 2.0)
-            elif g_ok:
-                z, sig = zg, sg
+        # tier 1: the two monocular cues (written out: see combine_one)
+        if g_ok and s_ok:
+            if abs(zg - zs) <= CONFLICT_SIGMAS * math.sqrt(sg * sg + ss * ss):
+                wg, ws = 1.0 / (sg * sg), 1.0 / (ss * ss)
+                z, sig = (wg * zg + ws * zs) / (wg + ws), 1.0 / math.sqrt(wg + ws)
             else:
-                z, sig = zs, ss
+                z, sig = (zg, sg) if zg <= zs else (zs, ss)
+                sig = max(sig, abs(zg - zs) / 2.0)
+        elif g_ok:
+            z, sig = zg, sg
         else:
-            zlist, slist = [zg, zs], [sg, ss]
+            z, sig = zs, ss
+        # tier 2: the monocular estimate is one sensor beside stereo / the depth model
+        e_ok = False
+        if ex:
+            zlist, slist = [z], [sig]
             for ze, se in ex:
                 zlist.append(ze[i])
                 slist.append(se[i])

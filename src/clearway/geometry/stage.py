@@ -19,6 +19,8 @@ Intrinsics: ``camera.calibration``, else ``stereo.calibration`` (the rig's left 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..config import Config
@@ -106,7 +108,7 @@ class GeometryStage:
                 self.ttc.update(None, np.zeros(0), float(frame.timestamp))
             return
         with timer(result, "geometry.objects"):
-            extra = self._other_estimates(result)
+            extra = self._other_estimates(result, model)
             geo = object_geometry(model, dets.xyxy, names, horizon_sigma_px=horizon_sigma,
                                   row_sigma_px=g.row_sigma_px * k, height_sigma_m=g.height_sigma_m,
                                   size_prior=g.size_prior, priors=g.priors or None, extra=extra)
@@ -125,8 +127,13 @@ class GeometryStage:
                                       usable=~geo.truncated)
                 dets.data["ttc_s"] = np.where(np.isfinite(ttc), ttc, np.nan).astype(np.float32)
 
-    def _other_estimates(self, result: FrameResult) -> list[tuple[np.ndarray, np.ndarray]]:
-        """``(Z, sigma)`` of stereo (``Z^2 sigma_d / (f B)``) and of the depth model's metres, if present."""
+    def _other_estimates(self, result: FrameResult, model: CameraModel) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``(Z, sigma)`` of stereo (``Z^2 sigma_d / (f B)``) and of the depth model's metres, if present.
+
+        The depth model is used only when its metres agree with the ground plane where both see the
+        ground (:func:`depth_ground_scale` within ``1 + geometry.depth_rel_sigma`` either way), or when
+        no ground is visible to check; a model trained indoors is off by 3-10x on a road (docs/depth.md).
+        """
         g = self.config.geometry
         dets = result.detections
         out = []
@@ -144,9 +151,13 @@ class GeometryStage:
 
             sx = depth.shape[1] / result.frame.width
             sy = depth.shape[0] / result.frame.height
-            boxes = dets.xyxy * np.array([sx, sy, sx, sy], np.float32)
-            z = sample_map(depth.metric_m, boxes, "median").astype(np.float64)
-            out.append((z, z * g.depth_rel_sigma))
+            scale = depth_ground_scale(model, depth.metric_m, dets.xyxy)
+            result.extras.setdefault("geometry", {})["depth_ground_scale"] = \
+                None if scale is None else round(scale, 3)
+            if scale is None or abs(math.log(scale)) <= math.log1p(g.depth_rel_sigma):
+                boxes = dets.xyxy * np.array([sx, sy, sx, sy], np.float32)
+                z = sample_map(depth.metric_m, boxes, "median").astype(np.float64)
+                out.append((z, z * g.depth_rel_sigma))
         return out
 
     def reset(self) -> None:
@@ -154,6 +165,38 @@ class GeometryStage:
             self.horizon.reset()
         if self.ttc is not None:
             self.ttc.reset()
+
+
+def depth_ground_scale(camera: CameraModel, metric_m: np.ndarray, xyxy: np.ndarray, min_samples: int = 12
+                       ) -> float | None:
+    """Median of ``ground distance / depth-model distance`` over ground pixels (``None`` if too few).
+
+    Samples a 12 x 9 lattice over the lower part of the frame below the horizon (from a quarter of the
+    way between horizon and bottom), columns 30-70 % of the width, outside every detection box; the
+    geometric ground distance of each sample's row against the depth map's metres there.
+    """
+    from .ground import ground_distance
+
+    w, h = camera.width, camera.height
+    top = camera.horizon_row + 0.25 * (h - camera.horizon_row)
+    if not top < h - 2:
+        return None
+    rows = np.linspace(top, h - 2, 12)
+    cols = np.linspace(0.3 * w, 0.7 * w, 9)
+    uu, vv = np.meshgrid(cols, rows)
+    free = np.ones(uu.shape, bool)
+    for x1, y1, x2, y2 in np.asarray(xyxy, np.float64).reshape(-1, 4):
+        free &= ~((uu >= x1) & (uu <= x2) & (vv >= y1) & (vv <= y2))
+    if free.sum() < min_samples:
+        return None
+    mh, mw = metric_m.shape
+    d = metric_m[np.clip((vv[free] * mh / h).astype(int), 0, mh - 1), np.clip((uu[free] * mw / w).astype(int), 0,
+                                                                                   mw - 1)]
+    g = ground_distance(camera, vv[free])
+    ok = np.isfinite(d) & (d > 0) & np.isfinite(g)
+    if ok.sum() < min_samples:
+        return None
+    return float(np.median(g[ok] / d[ok]))
 
 
 def build(config: Config) -> GeometryStage | None:
