@@ -62,11 +62,13 @@ def test_highway_adjacent_lane_cars_are_outside_the_corridor(shared):
     cars = 0
     with build_pipeline(cfg) as pipe:
         for path in sorted(folder.glob("*.jpg")):
+            pipe.reset()  # independent stills, not a clip
             r = pipe(Frame(cv2.imread(str(path)), 0, 0.0))
             g = r.extras["geometry"]
             # no calibration: the horizon is estimated (lines / cars), never the image centre's guess
             assert g["horizon_source"] == "auto" and g["horizon_cues"]
-            assert 0.5 * r.frame.height < g["horizon_row"] < 0.62 * r.frame.height
+            # the road's vanishing point is at rows 300-320 of these 540-row frames (by eye); pitch 0 would say 270
+            assert 0.54 * r.frame.height < g["horizon_row"] < 0.6 * r.frame.height
             d = r.detections
             if not len(d):
                 continue

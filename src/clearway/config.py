@@ -266,6 +266,9 @@ class CameraConfig(_Section):
                              "horizon as the fallback")
     horizon_sigma_px: float = Field(
         4.0, gt=0, description="uncertainty of the configured horizon row, pixels of a 640-wide frame")
+    pitch_sigma_deg: float = Field(
+        3.0, gt=0, le=45, description="horizon auto: how far the real pitch may be from pitch_deg (the prior's "
+                                      "spread; a head-mounted camera nods more)")
     lateral_offset_m: float = Field(0.0, description="camera position right of the ego path's centre, metres")
 
     @model_validator(mode="after")

@@ -33,7 +33,7 @@ from .priors import priors_for
 MIN_ANGLE_DEG, MAX_ANGLE_DEG = 15.0, 75.0
 CONSENSUS_FRAC = 0.01  # a segment supports a vanishing point its line passes within 1 % of the width
 MIN_SIGMA_FRAC = 0.02  # a vanishing-point row is never trusted to better than 2 % of the frame height
-WORK_WIDTH = 480  # lines are found on a copy this wide (speed; the row is rescaled back)
+WORK_WIDTH = 320  # lines are found on a copy this wide (speed: ~1-3 ms; the row is rescaled back)
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,8 @@ class GeometryStage:
         if cfg.horizon == "auto":
             with timer(result, "geometry.horizon"):
                 if self.horizon is None or self.horizon.prior_row != model.horizon_row:
-                    self.horizon = HorizonEstimator(model.horizon_row, horizon_sigma, HORIZON_RATE * h)
+                    prior_sigma = max(horizon_sigma, model.fy * math.tan(math.radians(cfg.pitch_sigma_deg)))
+                    self.horizon = HorizonEstimator(model.horizon_row, prior_sigma, HORIZON_RATE * h)
                 cues = []  # objects first: the lines cue is gated against what they say
                 if dets is not None and len(dets):
                     xy = dets.xyxy
