@@ -311,7 +311,7 @@ class GeometryConfig(_Section):
     use_depth_model: bool = Field(True, description="combine depth-model metric distances when present")
     ttc: bool = Field(True, description="time to collision from the scale change of tracked boxes")
     ttc_window: int = Field(8, ge=3, le=120, description="frames of box scale per track for the TTC fit")
-    ttc_min_samples: int = Field(4, ge=3, description="fewer frames of a track = no TTC")
+    ttc_min_samples: int = Field(5, ge=3, description="fewer frames of a track = no TTC")
     ttc_min_rate: float = Field(0.05, ge=0, description="log-scale growth (1/s) below which the object is "
                                 "not approaching (TTC > 20 s)")
 
