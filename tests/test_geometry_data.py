@@ -188,3 +188,23 @@ def test_run_kitti_frame_end_to_end_jsonl_and_annotation(shared, tmp_path):
     img = annotate(result)
     assert img.shape == (193, 640, 3)
     assert result.detections.xyz_m is not None and isinstance(result.frame, Frame)
+
+
+def test_cli_eval_distance_and_ttc(shared, tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from clearway.cli.main import cli
+
+    out = tmp_path / "d.json"
+    res = CliRunner().invoke(cli, ["eval", "distance", str(_kitti(shared)), "--boxes", "labels", "--no-progress",
+                                   "--set", "camera.height_m=1.65", "--set", "camera.horizon=auto",
+                                   "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "median relative error 5-50 m" in res.output and "| 000008 | Car |" in res.output
+    assert json.loads(out.read_text())[0]["metrics"]["matched"] == 11
+    # a folder without 3-D labels is a clear error, not a traceback
+    res = CliRunner().invoke(cli, ["eval", "distance", str(shared("data", "stereo", "kitti_object_000107")),
+                                   "--boxes", "labels", "--no-progress"])
+    assert res.exit_code != 0 and "label_2" in res.output and "Traceback" not in res.output
