@@ -54,14 +54,26 @@ def batch_ttc(times: np.ndarray, values: np.ndarray, min_samples: int) -> np.nda
     """
     t, y = np.asarray(times, np.float64), np.asarray(values, np.float64)
     i, j = _pairs(t.shape[1])
+    full = not np.isnan(t).any()  # the steady state: every track has a full window
     with np.errstate(invalid="ignore", divide="ignore"):
         dt = t[:, j] - t[:, i]  # the pair slope is symmetric: any sample order (a ring buffer) will do
-        slopes = np.where(dt != 0, (y[:, j] - y[:, i]) / dt, np.nan)
-        slope = _row_medians(slopes)
-        intercept = _row_medians(y - slope[:, None] * t)
-        t_last = np.fmax.reduce(t, axis=1)
+        slopes = (y[:, j] - y[:, i]) / dt
+        if full and (dt != 0).all():
+            p, w = slopes.shape[1], t.shape[1]
+            srt = np.sort(slopes, axis=1)
+            slope = 0.5 * (srt[:, (p - 1) // 2] + srt[:, p // 2])
+            res = np.sort(y - slope[:, None] * t, axis=1)
+            intercept = 0.5 * (res[:, (w - 1) // 2] + res[:, w // 2])
+            t_last = t.max(axis=1)
+        else:
+            slopes[dt == 0] = np.nan
+            slope = _row_medians(slopes)
+            intercept = _row_medians(y - slope[:, None] * t)
+            t_last = np.fmax.reduce(t, axis=1)
         latest = np.maximum(slope * t_last + intercept, 0.0)
         ttc = np.where(slope < 0, latest / -slope, np.inf)
+    if full:
+        return ttc if t.shape[1] >= max(2, min_samples) else np.full(len(t), np.nan)
     n = np.isfinite(t).sum(axis=1)
     return np.where((n >= max(2, min_samples)) & np.isfinite(slope), ttc, np.nan)
 
