@@ -236,6 +236,7 @@ def test_stage_gives_unknown_distance_above_the_horizon():
     r.detections = Detections([[300, 50, 340, 120]], [0.9], [0], {0: "kite"})
     stage(r)
     assert np.isnan(r.detections.distance_m[0]) and r.detections.data["in_path"][0] == -1
+    assert bool(r.detections.data["above_horizon"][0])
     assert r.to_dict()["detections"][0]["distance_m"] is None
 
 

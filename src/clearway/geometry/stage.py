@@ -7,7 +7,9 @@ Per frame it fills, on ``result.detections`` (API kept stable for other stages):
 * ``xyz_m`` / ``xyz_sigma_m``: ``(N, 3)`` ego-frame position of the box centre and its sigmas;
 * ``data["distance_sigma_m"]``, ``data["distance_method"]`` (``ground``, ``size``, ``ground+size``,
   ``truncated``, ``fused``, ``none``), ``data["x_left_m"]`` / ``data["x_right_m"]`` (footprint),
-  ``data["in_path"]`` (``int8``: 1 in the ego corridor, 0 not, -1 unknown) and, for tracked objects,
+  ``data["in_path"]`` (``int8``: 1 in the ego corridor, 0 not, -1 unknown), ``data["above_horizon"]``
+  (bool: the box bottom is at or above the horizon, so the distance is unknown and, on a flat ground,
+  the object's lowest point is above the camera) and, for tracked objects,
   ``data["ttc_s"]`` (scale-change TTC, seconds; ``NaN`` = unknown or not approaching);
 
 and ``result.extras["geometry"]``: the camera model, horizon row / sigma / confidence / cues, and the
@@ -123,6 +125,9 @@ class GeometryStage:
             dets.data["x_left_m"] = geo.x_left_m.astype(np.float32)
             dets.data["x_right_m"] = geo.x_right_m.astype(np.float32)
             dets.data["in_path"] = self.corridor.in_path(geo.x_left_m, geo.x_right_m, geo.distance_m)
+            # bottom at or above the horizon: no ground distance; on a flat ground the object's lowest
+            # point is then above the camera (a sign, a branch at head height, a traffic light)
+            dets.data["above_horizon"] = dets.xyxy[:, 3] <= model.horizon_row
             if self.ttc is not None:
                 ttc = self.ttc.update(dets.track_id, dets.xyxy[:, 3] - dets.xyxy[:, 1], float(frame.timestamp),
                                       usable=~geo.truncated)
