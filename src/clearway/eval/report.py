@@ -275,6 +275,14 @@ def section(result: EvalResult) -> str:
                               [[Path(i["image"]).name if i["image"] else i["frame"],
                                 "unsafe" if i["unsafe"] else ("safe" if i["unsafe"] is False else "unsure"),
                                 i["action"], i["rule"], i["message"], i["note"]] for i in result.items])]
+    elif result.kind == "distance":
+        from .distance import section as distance_section
+
+        return distance_section(result)
+    elif result.kind == "ttc":
+        from .ttc import section as ttc_section
+
+        return ttc_section(result)
     else:
         lines.append("```json\n" + json.dumps(result.to_dict()["metrics"], indent=2) + "\n```")
     if result.notes:
