@@ -21,9 +21,9 @@ text formats) turn every source into :class:`GuidanceLabel` rows:
 :func:`eval_guidance` scores a run (results keyed by frame index, e.g. :func:`~.runners.run_pipeline`
 or a JSONL of ``clearway run``): the decision in force at a labelled frame is that of the latest
 processed frame at or before it (what the walker hears with ``source.skip``). Metrics are those of
-:mod:`clearway.metrics.guidance`; spoken messages are the speech stage's own records when it ran,
-else the decisions passed through the real announcement gate and voice policy
-(:func:`clearway.speech.policy.spoken_messages`) with the config's speech settings.
+:mod:`clearway.metrics.guidance`; spoken messages are the decisions passed through the real
+announcement gate and voice policy (:func:`clearway.speech.policy.spoken_messages`) with the
+config's speech settings - what the speech stage says when its TTS keeps up.
 """
 
 from __future__ import annotations
@@ -288,16 +288,16 @@ def eval_guidance(labels: Sequence[GuidanceLabel], results: Mapping[int, FrameRe
     lab_acts = [acts[k] for k in matched]
     spoken: list[tuple[float, str]] = []
     if sequence:
-        if any("speech" in r.extras for r in res):
-            spoken = [(float(r.frame.timestamp), str(r.extras["speech"].get("say", ""))) for r in res
-                      if "speech" in r.extras]
-            speech_source = "the speech stage's records"
-        else:
-            from ..speech.policy import spoken_messages
+        # deterministic: the decisions through the real announcement gate and voice policy (the speech
+        # stage's own records also depend on the TTS worker keeping up with the wall clock)
+        from ..speech.policy import spoken_messages
 
-            gate, policy = _speech_objects(speech)
-            spoken = spoken_messages([r.decision for r in res], times, gate, policy)
-            speech_source = "decisions through the announcement gate and voice policy"
+        gate, policy = _speech_objects(speech)
+        spoken = spoken_messages([r.decision for r in res], times, gate, policy)
+        speech_source = "the decisions through the announcement gate and voice policy"
+        submitted = sum("speech" in r.extras for r in res)
+        if submitted:
+            speech_source += f" (the run's speech stage submitted {submitted})"
     scores = gm.guidance_scores([lab.unsafe for lab in labels], [lab.free_side for lab in labels], lab_acts,
                                 lab_times if sequence else None, times if sequence else None,
                                 acts if sequence else None, len(spoken))

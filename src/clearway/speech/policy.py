@@ -117,6 +117,7 @@ class AnnouncementGate:
         self.spoken_severity = Severity.INFO
         self.last_spoken_time = float("-inf")
         self.last_now = float("-inf")
+        self.last_message: str | None = None
 
     @staticmethod
     def situation_of(action) -> str:
@@ -126,7 +127,7 @@ class AnnouncementGate:
         return "go" if Action(action) in SAFE_ACTIONS else "blocked"
 
     def _speak(self, situation: str, severity: Severity, now: float, message: str) -> str:
-        self.announced = True
+        self.announced, self.last_message = True, message
         self.spoken_situation, self.spoken_severity, self.last_spoken_time = situation, severity, float(now)
         return message
 
@@ -157,9 +158,11 @@ class AnnouncementGate:
             return None
         return self._speak(situation, severity, now, message)
 
-    def retract(self) -> None:
-        """The last offered message was not spoken: offer the current decision again."""
-        self.announced = False
+    def retract(self, text: str | None = None) -> None:
+        """The message ``text`` (default: the last one passed) was dropped unspoken: when it is the
+        last one this gate passed, announce the current situation again."""
+        if text is None or text == self.last_message:
+            self.announced = False
 
 
 def spoken_messages(decisions, timestamps, gate: AnnouncementGate | None = None,

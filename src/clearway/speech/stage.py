@@ -28,7 +28,7 @@ class SpeechStage:
         with self._lock:
             self.policy.retract(utt.text)
             if self.gate is not None:
-                self.gate.retract()
+                self.gate.retract(utt.text)
 
     def __call__(self, result: FrameResult) -> None:
         decision = result.decision
