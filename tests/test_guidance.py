@@ -496,3 +496,19 @@ def test_walk_glasses_guidance_meets_the_issue_targets(shared_models):
     assert m["spoken_per_min"] <= 12
     assert m["changes_per_10s"] <= 5
     assert m["drop_alarms_on_flat"] == 0 and m["missed_episodes"] == 0
+
+
+def test_eval_guidance_on_the_synthetic_dropoff_scene(tmp_path):
+    """The scene reader and runner end to end: the stereo drop check still warns, within 0.5 s."""
+    from clearway.eval.guidance import detect_set, run_guidance
+    from clearway.synthetic import generate_scene, scenario, write_scene
+    from clearway.synthetic.scene import StereoCameraSpec
+
+    spec = scenario("dropoff", 0, duration_s=4.0, camera=StereoCameraSpec(width=320, height=180))
+    folder = write_scene(generate_scene(spec), tmp_path / "scene")
+    assert detect_set(folder) == "scene"
+    r = run_guidance(folder, Config(), progress=False)
+    m = r.metrics
+    assert m["flat_frames"] == 0  # the dropoff scene is not flat ground
+    assert m["episodes"] >= 1 and m["missed_episodes"] == 0 and m["max_delay_s"] <= 0.5
+    assert any(i["rule"] == "ground_hazard" for i in r.items)
