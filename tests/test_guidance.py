@@ -512,3 +512,14 @@ def test_eval_guidance_on_the_synthetic_dropoff_scene(tmp_path):
     assert m["flat_frames"] == 0  # the dropoff scene is not flat ground
     assert m["episodes"] >= 1 and m["missed_episodes"] == 0 and m["max_delay_s"] <= 0.5
     assert any(i["rule"] == "ground_hazard" for i in r.items)
+
+
+def test_guidance_config_errors_name_the_key():
+    from clearway.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="reasoning.nearfield_rows"):
+        load_config(overrides={"reasoning": {"nearfield_rows": [0.7, 0.3]}})
+    with pytest.raises(ConfigError, match="speech.clear_hold_s"):
+        load_config(overrides={"speech": {"clear_hold_s": -1}})
+    with pytest.raises(ConfigError, match="reasoning.spoken_min_conf"):
+        load_config(overrides={"reasoning": {"spoken_min_conf": 2}})

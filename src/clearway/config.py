@@ -236,6 +236,13 @@ class ReasoningConfig(_Section):
     nearfield_rows: tuple[float, float] = Field(
         (0.35, 0.65), description="band of image rows (fractions of the height) that the near-field check looks at")
 
+    @field_validator("nearfield_rows")
+    @classmethod
+    def _band(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if not 0 <= value[0] < value[1] <= 1:
+            raise ValueError(f"must be two fractions 0 <= top < bottom <= 1, got {value}")
+        return value
+
 
 class CollisionConfig(_Section):
     """Forward-collision warning (seed 004 §2.3, openpilot-style defaults).
