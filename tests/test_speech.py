@@ -262,12 +262,14 @@ def test_speech_stage_end_to_end_with_espeak_wav(tmp_path):
     if shutil.which("espeak-ng") is None:
         pytest.skip("espeak-ng not installed (.ci/run installs it)")
     out = tmp_path / "speech.wav"
-    cfg = load_config(overrides={"speech": {"enabled": True, "backend": "espeak", "wav": str(out)}})
+    cfg = load_config(overrides={"speech": {"enabled": True, "backend": "espeak", "wav": str(out), "hold_s": 0}})
     stage = build(cfg)
     said = []
     for i, text in enumerate([A, A, A, B]):  # 0, 1, 2, 3 s
+        # B escalates the blocked situation to CRITICAL: announced at once
+        sev = Severity.WARNING if text == A else Severity.CRITICAL
         r = FrameResult(Frame(np.zeros((8, 8, 3), np.uint8), index=i, timestamp=float(i)),
-                        decision=Decision(Action.TURN_LEFT, text, severity=Severity.WARNING))
+                        decision=Decision(Action.TURN_LEFT, text, severity=sev))
         stage(r)
         said.append(r.extras.get("speech", {}).get("say"))
         stage.worker.wait_idle(5)
@@ -316,12 +318,12 @@ def test_pipeline_with_reasoning_and_speech_stages():
         assert [s.name for s in pipe.groups["reasoning"]] == ["reasoning"]
         assert [s.name for s in pipe.groups["outputs"]][:1] == ["speech"]
         results = [pipe.process(Frame(np.zeros((48, 64, 3), np.uint8), index=i, timestamp=i / 10))
-                   for i in range(3)]
+                   for i in range(5)]
     assert all(isinstance(r.detections, Detections) for r in results)
     d = results[0].decision
     assert d.rule == "center_unknown" and d.message == "Person ahead. Distance unknown. Go slowly."
-    assert results[0].extras["speech"]["say"] == d.message
-    assert "speech" not in results[1].extras  # same message 0.1 s later: suppressed
+    # "go slowly" is advice while the way is open: the announcement gate does not speak it
+    assert not any("speech" in r.extras for r in results)
 
 
 class _FakeDetector:

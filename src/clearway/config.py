@@ -240,7 +240,10 @@ class ReasoningConfig(_Section):
         "center", description="nearness at the box centre pixel (seed) or median of the central half of the box")
     unknown_policy: Literal["caution", "medium", "ignore"] = Field(
         "caution", description="Center objects with unknown distance: advise caution, treat as Medium, or ignore")
-    hazard: Literal["seed", "ground_plane", "off"] = "seed"
+    # ground_plane by default: the seed's strip rule calls flat roads and floors a drop (docs/reasoning.md)
+    hazard: Literal["seed", "ground_plane", "off"] = "ground_plane"
+    hazard_persist_s: float = Field(
+        0.2, ge=0, description="a ground drop is reported once the check has flagged it on every frame this long")
     hazard_threshold: float = Field(0.25, ge=0, le=1, description="seed rule: bottom - mid gap that flags a drop")
     collision_zones: list[Literal["left", "center", "right"]] = Field(
         default_factory=lambda: ["center"],
@@ -260,6 +263,30 @@ class ReasoningConfig(_Section):
     weight_class: float = Field(1.0, ge=0, description="exponent of the class weight in an object's risk")
     weight_confidence: float = Field(1.0, ge=0, description="exponent of the confidence in an object's risk")
     language: str = Field("en", description="message vocabulary (clearway.reasoning.messages.VOCABULARY)")
+    dwell_s: float = Field(
+        1.0, ge=0, description="a milder, sideways or advisory decision takes over only after it has held this long, s")
+    clear_dwell_s: float = Field(
+        0.5, ge=0, description="a go-on decision (path clear, caution, slight step) replaces a warning after this long")
+    spoken_names: dict[str, str] = Field(
+        default_factory=dict, description="class -> spoken noun, e.g. {motorcycle = 'motorbike'}; overrides language's")
+    spoken_classes: list[str] | None = Field(
+        None, description="classes spoken by name; any other class is spoken as the fallback noun ('obstacle')")
+    spoken_min_conf: float = Field(0.0, ge=0, le=1, description="detections below this are spoken as 'obstacle'")
+    nearfield: bool = Field(False, description="block the path on dense metric depth nearer than nearfield_range_m")
+    nearfield_range_m: float = Field(2.0, gt=0, description="dense depth nearer than this is an obstacle, metres")
+    nearfield_share: float = Field(
+        0.25, gt=0, le=1, description="share of a zone's band pixels nearer than nearfield_range_m that blocks it")
+    nearfield_persist_s: float = Field(
+        0.1, ge=0, description="the centre counts as blocked once the near-field check has flagged it this long")
+    nearfield_rows: tuple[float, float] = Field(
+        (0.35, 0.65), description="band of image rows (fractions of the height) that the near-field check looks at")
+
+    @field_validator("nearfield_rows")
+    @classmethod
+    def _band(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if not 0 <= value[0] < value[1] <= 1:
+            raise ValueError(f"must be two fractions 0 <= top < bottom <= 1, got {value}")
+        return value
 
 
 class CollisionConfig(_Section):
@@ -377,6 +404,10 @@ class SpeechConfig(_Section):
     play: bool = Field(False, description="play through aplay/paplay/ffplay when one is installed")
     player: str | None = Field(None, description="player command; default: first of aplay, paplay, ffplay")
     wav: str | None = Field(None, description="write all spoken guidance into this WAV")
+    hold_s: float = Field(0.3, ge=0, description="announce a decision once it has held this long (CRITICAL at once)")
+    clear_hold_s: float = Field(
+        2.5, ge=0, description="the all-clear is spoken (only after a warning) once the way has been open this long")
+    reminder_s: float = Field(10.0, ge=0, description="repeat a held warning this often; 0 = never")
 
 
 class OutputConfig(_Section):

@@ -43,12 +43,18 @@ from .common import config_options, handle_errors, load_cli_config
 @click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
               help="write a Markdown report with plots into this folder")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="write the metrics as JSON")
+@click.option("--ego", type=click.Choice(["vehicle", "walker"]), default="vehicle", show_default=True,
+              help="guidance on KITTI frames: the ego corridor (vehicle |x|<=1.8 m to the stopping distance at "
+                   "collision.speed_mps; walker |x|<=0.6 m to 2 m)")
 @click.option("--progress/--no-progress", default=True, help="show progress bars")
 @config_options
 @handle_errors
 def command(kind, data, model, predictions, source, conf, baseline, fmt, num_disparities, scaling, include_unregistered,
-            depth_model, boxes, limit, report_dir, json_out, progress, config_path, preset, overrides) -> None:
+            depth_model, boxes, limit, report_dir, json_out, ego, progress, config_path, preset, overrides) -> None:
     """Evaluate KIND on the labelled DATA (``ttc``: DATA is ``synthetic``, the rendered approach scenarios).
+
+    guidance: DATA is the walk label CSV (with --source VIDEO or --predictions), a folder of highway
+    stills, a KITTI object folder (image_2/ + label_2/) or a synthetic scene folder.
 
     ``faults`` runs every fault probe of docs/reliability.md on the shared data folder DATA
     (e.g. ../shared/data; models from CLEARWAY_MODEL_PATH or DATA/../models) and prints the table
@@ -62,7 +68,8 @@ def command(kind, data, model, predictions, source, conf, baseline, fmt, num_dis
     config = load_cli_config(config_path, preset, overrides)
     evals = evaluate(kind, data, config, model=model, predictions=predictions, source=source, conf=conf, fmt=fmt,
                      num_disparities=num_disparities, scaling=scaling, include_unregistered=include_unregistered,
-                     depth_model=depth_model, boxes=boxes, baseline=baseline, limit=limit, progress=progress)
+                     depth_model=depth_model, boxes=boxes, baseline=baseline, ego=ego, limit=limit,
+                     progress=progress)
     for r in evals:
         click.echo(R.section(r))
     if json_out:

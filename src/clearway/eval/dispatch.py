@@ -14,7 +14,7 @@ from ..errors import InputError
 from . import runners
 from .runners import EvalResult
 
-KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene", "distance", "ttc")
+KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene", "distance", "ttc", "guidance")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 
 
@@ -78,7 +78,7 @@ def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = No
              source: str | None = None, conf: float = 0.25, fmt: str = "auto",
              num_disparities: str | int | None = None, scaling: str = "median", include_unregistered: bool = False,
              depth_model: str | None = None, boxes: str = "detector", baseline: bool = False,
-             limit: int | None = None,
+             ego: str = "vehicle", limit: int | None = None,
              progress: bool = True) -> list[EvalResult]:
     """Score ``kind`` on the labelled ``data`` with ``config``; the options are those of ``clearway eval``
     (``ttc``: ``data`` is ``synthetic``, the rendered approach scenarios)."""
@@ -105,6 +105,10 @@ def evaluate(kind: str, data: str | Path, config: Any, *, model: str | None = No
     if kind == "stereo":
         return [runners.eval_stereo(data, config.stereo, limit=limit, progress=progress, detector=model,
                                     num_disparities=parse_num_disparities(num_disparities), baseline=baseline)]
+    if kind == "guidance":
+        from .guidance import run_guidance
+
+        return [run_guidance(data, config, source, predictions, progress, ego)]
     if kind == "ttc":
         from .ttc import eval_ttc
 

@@ -86,3 +86,99 @@ class VoicePolicy:
         """The worker dropped ``text`` unspoken: let it be said again on the next frame."""
         if self.last_text == text:
             self.reset()
+
+
+class AnnouncementGate:
+    """Which decisions are worth announcing at all: changes of the walker's situation that have *held*.
+
+    Pure and clock-free like :class:`VoicePolicy`, which still filters what passes here. The
+    situation is *go* (the action lets the walker go on: forward, caution, a slight step) or
+    *blocked* (turn, stop). A new situation is announced once it has lasted ``hold_s`` seconds
+    (blocked) or ``clear_hold_s`` (go: "Path clear."); a CRITICAL decision is announced at once,
+    also when it escalates a blocked situation. "Path clear." is only the all-clear after a spoken
+    warning - not a greeting, and never said when the way clears for less than ``clear_hold_s``
+    between two warnings of the same obstacle. While blocked, the current message is repeated every
+    ``reminder_s`` (0 = never), which also carries a changed instruction (turn -> stop) within the
+    same blocked situation. Advice while the way is open (a slight step, go slowly) is not spoken.
+    """
+
+    def __init__(self, hold_s: float = 0.3, clear_hold_s: float = 2.5, reminder_s: float = 10.0):
+        self.hold_s = float(hold_s)
+        self.clear_hold_s = float(clear_hold_s)
+        self.reminder_s = float(reminder_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the decision history (a new source)."""
+        self.situation: str | None = None
+        self.since = float("-inf")
+        self.announced = False
+        self.spoken_situation: str | None = None
+        self.spoken_severity = Severity.INFO
+        self.last_spoken_time = float("-inf")
+        self.last_now = float("-inf")
+        self.last_message: str | None = None
+
+    @staticmethod
+    def situation_of(action) -> str:
+        from ..metrics.navigation import SAFE_ACTIONS
+        from ..types import Action
+
+        return "go" if Action(action) in SAFE_ACTIONS else "blocked"
+
+    def _speak(self, situation: str, severity: Severity, now: float, message: str) -> str:
+        self.announced, self.last_message = True, message
+        self.spoken_situation, self.spoken_severity, self.last_spoken_time = situation, severity, float(now)
+        return message
+
+    def offer(self, action, message: str | None, severity: Severity = Severity.INFO, now: float = 0.0) -> str | None:
+        """The message to hand to the voice policy on this frame, or ``None``."""
+        if now < self.last_now:  # the clock went backwards: a new source
+            self.reset()
+        self.last_now = now
+        situation = self.situation_of(action)
+        severity = Severity(severity)
+        if situation != self.situation:
+            self.situation, self.since, self.announced = situation, float(now), False
+        if not message or not message.strip():
+            return None
+        if situation == "blocked":
+            if severity >= Severity.CRITICAL and (not self.announced or self.spoken_severity < Severity.CRITICAL):
+                return self._speak(situation, severity, now, message)
+            if not self.announced:
+                return self._speak(situation, severity, now, message) if now - self.since + 1e-9 >= self.hold_s \
+                    else None
+            if self.reminder_s > 0 and now - self.last_spoken_time + 1e-9 >= self.reminder_s:
+                return self._speak(situation, severity, now, message)
+            return None
+        if self.announced or now - self.since + 1e-9 < self.clear_hold_s:
+            return None
+        if self.spoken_situation != "blocked":  # the all-clear follows a warning; it is not a greeting
+            self.announced = True
+            return None
+        return self._speak(situation, severity, now, message)
+
+    def retract(self, text: str | None = None) -> None:
+        """The message ``text`` (default: the last one passed) was dropped unspoken: when it is the
+        last one this gate passed, announce the current situation again."""
+        if text is None or text == self.last_message:
+            self.announced = False
+
+
+def spoken_messages(decisions, timestamps, gate: AnnouncementGate | None = None,
+                    policy: VoicePolicy | None = None) -> list[tuple[float, str]]:
+    """``(time, text)`` of the messages that the gate and the voice policy let through for a sequence
+    of decisions (``None`` entries are skipped) at ``timestamps`` seconds - what the speech stage says."""
+    gate = gate or AnnouncementGate()
+    policy = policy or VoicePolicy()
+    out = []
+    for d, t in zip(decisions, timestamps):
+        if d is None:
+            continue
+        text = gate.offer(d.action, d.message, d.severity, now=float(t))
+        if text is None:
+            continue
+        utt = policy.offer(text, d.severity, now=float(t))
+        if utt is not None:
+            out.append((float(t), utt.text))
+    return out
