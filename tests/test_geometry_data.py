@@ -163,6 +163,7 @@ def test_run_kitti_frame_end_to_end_jsonl_and_annotation(shared, tmp_path):
         "--set", f"detector.model='{_detector(shared)}'", "--set", "detector.enabled=true",
         "--set", "camera.enabled=true", "--set", f"camera.calibration='{kitti / 'calib' / '000008.txt'}'",
         "--set", "camera.image_size=[1242, 375]", "--set", "camera.height_m=1.65",
+        "--set", "camera.horizon='fixed'",  # the calibration's horizon (the desktop preset estimates it)
         "--set", "geometry.corridor='vehicle'", "--jsonl", str(out)])
     assert res.exit_code == 0, res.output
     records = [json.loads(line) for line in out.read_text().splitlines()]

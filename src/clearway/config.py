@@ -293,7 +293,8 @@ class CollisionConfig(_Section):
     """Forward-collision warning (seed 004 §2.3, openpilot-style defaults).
 
     WARNING when the distance is below ``d_safe = v*t_r + v^2/(2a)`` or the time to collision is
-    below ``ttc_warning_s``; CAUTION below ``caution_factor * d_safe`` or ``ttc_caution_s``.
+    below ``ttc_warning_s``; CAUTION below ``caution_factor * d_safe`` or ``ttc_caution_s``. The distance
+    compared is the near end of its uncertainty, ``Z - distance_sigmas * sigma_Z``, where a sigma is known.
     """
 
     enabled: bool = False
@@ -301,6 +302,8 @@ class CollisionConfig(_Section):
     reaction_s: float = Field(1.0, ge=0)
     decel_mps2: float = Field(6.0, gt=0)
     caution_factor: float = Field(1.5, ge=1, description="CAUTION below this multiple of d_safe")
+    distance_sigmas: float = Field(2.0, ge=0, description="compare Z - k*sigma with d_safe (sigma: the object's "
+                                   "distance_sigma_m from stereo/geometry): an uncertain distance counts as nearer")
     ttc_warning_s: float = Field(2.5, gt=0)
     ttc_caution_s: float = Field(4.0, gt=0)
     ttc_window: int = Field(10, ge=3, description="distance samples per track for the TTC slope")

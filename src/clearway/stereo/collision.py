@@ -174,9 +174,13 @@ class CollisionMonitor:
         names = detections.class_name
         scale_ttc = detections.data.get("ttc_s")  # clearway.geometry: TTC from the box's scale change
         in_path = detections.data.get("in_path")  # clearway.geometry: 1 in the ego corridor, 0 not, -1 unknown
+        sigma = detections.data.get("distance_sigma_m")  # stereo / geometry, metres
         out: list[HazardWarning] = []
         for i in range(len(detections)):
             z = float(dist[i])
+            s_i = float(sigma[i]) if sigma is not None else math.nan
+            # the near end of the distance's uncertainty is what must be outside the stopping distance
+            z_near = max(z - c.distance_sigmas * s_i, 0.0) if math.isfinite(s_i) and math.isfinite(z) else z
             tid = int(tids[i])
             ttc = float("nan")
             # an object whose footprint is outside the metric ego corridor is no collision threat
@@ -193,10 +197,10 @@ class CollisionMonitor:
                 ttc = time_to_collision(tr.times, tr.dists, c.ttc_min_samples)
                 if scale_ttc is not None and math.isfinite(float(scale_ttc[i])):
                     ttc = min(ttc, float(scale_ttc[i])) if not math.isnan(ttc) else float(scale_ttc[i])
-                level = self._debounce(tr, math.nan if off_path else z, math.nan if off_path else ttc, d_safe,
+                level = self._debounce(tr, math.nan if off_path else z_near, math.nan if off_path else ttc, d_safe,
                                        timestamp)
             else:
-                level = WarningLevel.SAFE if off_path else self.raw_level(z, ttc, d_safe)
+                level = WarningLevel.SAFE if off_path else self.raw_level(z_near, ttc, d_safe)
             if not off_path and not math.isfinite(z) and level is WarningLevel.SAFE:
                 level = WarningLevel.CAUTION  # unknown distance is never safe
             out.append(HazardWarning(
