@@ -243,14 +243,14 @@ class _Mjpeg(BaseHTTPRequestHandler):
             time.sleep(0.03)
 
 
-def test_live_streams_each_get_a_worker_and_reconnect(tmp_path, ray_local):
+def test_live_streams_each_get_a_worker_and_reconnect(tmp_path, ray_local, model_path):
     servers = [ThreadingHTTPServer(("127.0.0.1", 0), _Mjpeg) for _ in range(2)]
     for s in servers:
         threading.Thread(target=s.serve_forever, daemon=True).start()
     urls = [f"http://127.0.0.1:{s.server_address[1]}/cam{i}.mjpg" for i, s in enumerate(servers)]
     try:
         items = plan_inputs(urls)
-        spec = WorkerSpec("run", load_config(), {"video": False, "jsonl": True, "max_frames": 20})
+        spec = WorkerSpec("run", _config(), {"video": False, "jsonl": True, "max_frames": 20})
         outcomes = run_batch(items, tmp_path, spec, BatchOptions(workers=1, progress=False))
     finally:
         for s in servers:

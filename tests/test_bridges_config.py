@@ -12,7 +12,8 @@ from clearway.errors import ConfigError
 
 
 def test_off_unless_asked_for():
-    assert "bridges" not in [s.name for s in build_pipeline(Config()).stages]
+    blind_ok = Config.model_validate({"reasoning": {"enabled": False}})  # no perception needed without reasoning
+    assert "bridges" not in [s.name for s in build_pipeline(blind_ok).stages]
     for preset in ("desktop", "pi", "mcu", "glasses", "vehicle"):
         assert not load_config(preset=preset).bridges.requested
 

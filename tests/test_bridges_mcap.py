@@ -90,9 +90,10 @@ def test_no_image_option_and_unwritable_path(tmp_path):
         record(tmp_path / "f", [])
 
 
-def test_clearway_run_records_a_real_video(tmp_path):
+def test_clearway_run_records_a_real_video(tmp_path, monkeypatch):
     from clearway.cli.main import cli
 
+    monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))  # the desktop preset's detector
     video = shared_path("data", "video", "shakib75bd_test_video2.mp4")
     out = tmp_path / "run.mcap"
     res = CliRunner().invoke(cli, ["run", str(video), "--mcap", str(out), "--max-frames", "6", "--no-progress",

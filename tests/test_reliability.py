@@ -103,7 +103,9 @@ def test_vehicle_covered_right_camera_takes_stereo_down_without_forward(tmp_path
     assert all("stereo_down" not in r["extras"] for r in recs[:3])
     assert all(r["decision"]["action"] != "forward" for r in down)
     assert all(r["extras"]["health"]["right"]["kind"] == "black" for r in down)
-    assert all(r["decision"]["rule"] == "stereo_down" for r in down)  # cars in the path, distance unknown
+    # cars in the path: distance from the monocular geometry (vehicle preset), else unknown -> stereo_down STOP
+    assert all(r["decision"]["rule"] == "stereo_down"
+               or any("monocular geometry" in x for x in r["decision"]["reasons"]) for r in down)
 
 
 def test_eval_faults_probes_and_table(tmp_path):

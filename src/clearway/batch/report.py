@@ -3,7 +3,7 @@
 ``write_run_report`` writes ``OUT/report.md`` and ``OUT/report.json``; ``write_eval_report`` writes the
 ``clearway eval`` report (``report.md``, ``results.json``, plots) of every dataset's results in input
 order, plus ``OUT/batch.json`` with each dataset's status. Only wall-clock-dependent fields differ between
-two runs of the same batch: timings (``seconds``, FPS, stage medians), the watchdog's fail-safe events (it
+two runs of the same batch: timings (``seconds``, ``time_s``, FPS, stage medians), the watchdog's fail-safe events (it
 fires when a frame takes longer than ``pipeline.stale_after_s``, e.g. on a loaded machine) and the reader's
 prefetch counters (``source``); :func:`comparable` drops them. The per-frame records are identical.
 """
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-TIMING_KEYS = frozenset({"seconds", "wall_s", "fps", "stage_ms", "fail_safe_events", "source"})
+TIMING_KEYS = frozenset({"seconds", "time_s", "wall_s", "fps", "stage_ms", "fail_safe_events", "source"})
 
 
 @dataclass
