@@ -9,6 +9,8 @@ import click
 from .. import __version__
 
 SUBCOMMANDS = ("run", "demo", "bench", "eval", "models", "calibrate", "web", "info")
+# training: datasets -> models -> edge formats
+SUBCOMMANDS += ("data", "train")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
