@@ -10,7 +10,7 @@ from .. import __version__
 
 SUBCOMMANDS = ("run", "demo", "bench", "eval", "models", "calibrate", "web", "info")
 # training: datasets -> models -> edge formats
-SUBCOMMANDS += ("data", "train")
+SUBCOMMANDS += ("data", "train", "export")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

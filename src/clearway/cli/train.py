@@ -51,7 +51,7 @@ def yolo_cmd(data: str, model: str, epochs: int, imgsz: int, batch: int, workers
     click.echo(f"run folder: {out} (weights/best.pt)")
 
 
-@command.command(name="fomo", 
+@command.command(name="fomo",
                  help="FOMO-style centroid model (MobileNetV2 0.35 blocks, heat map at 1/8), from scratch.")
 @click.option("--data", type=click.Path(exists=True), required=True, help="data.yaml (clearway data convert)")
 @click.option("--imgsz", type=int, default=96, show_default=True, help="square input size, multiple of 8")
