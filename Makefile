@@ -82,3 +82,46 @@ assets: $(UV)
 	  $(TOOLS)/bin/python -m pip download --quiet --no-deps -d $$tmp ultralytics==$(ULTRALYTICS_WHEEL_VERSION) && \
 	  $(TOOLS)/bin/python -c "import zipfile,glob,sys; z=zipfile.ZipFile(glob.glob(sys.argv[1]+'/*.whl')[0]); [open('.cache/assets/'+n.split('/')[-1],'wb').write(z.read(n)) for n in ('ultralytics/assets/bus.jpg','ultralytics/assets/zidane.jpg')]" $$tmp; \
 	  rm -rf $$tmp; fi
+
+# ---- training stack (docs/training.md) ------------------------------------------------------------------
+# torch is the CPU build from the machine's wheel folder (/opt/wheels, uv does not look there unless told;
+# PyPI has only multi-GB CUDA builds for Linux x86-64), with torchvision and ultralytics, pinned with hashes
+# in requirements/train.txt and installed into its own venv, so the locked .venv stays light.
+TRAIN_VENV  ?= .venv-train
+TFLITE_VENV ?= .venv-tflite
+WHEELS      ?= /opt/wheels
+TRAIN_PY    ?= python3.11
+.PHONY: train-env train-lock tflite-env tflite-lock test-train
+
+train-env: $(UV)
+	@if [ ! -f $(TRAIN_VENV)/.stamp ] || [ requirements/train.txt -nt $(TRAIN_VENV)/.stamp ]; then \
+	  rm -rf $(TRAIN_VENV) && $(UV) venv --quiet --python $(TRAIN_PY) $(TRAIN_VENV) && \
+	  VIRTUAL_ENV=$(TRAIN_VENV) $(UV) pip install --quiet --require-hashes --find-links $(WHEELS) -r requirements/train.txt && \
+	  VIRTUAL_ENV=$(TRAIN_VENV) $(UV) pip install --quiet --no-deps -e . && touch $(TRAIN_VENV)/.stamp; \
+	else VIRTUAL_ENV=$(TRAIN_VENV) $(UV) pip install --quiet --no-deps -e .; fi
+
+# Re-pin requirements/train.txt from requirements/train.in, held to the versions uv.lock already uses.
+train-lock: $(UV)
+	$(UV) export --quiet --frozen --no-emit-project --no-dev --no-hashes --extra dev --extra eval --extra tflite -o requirements/.core.txt
+	$(UV) pip compile --quiet requirements/train.in --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	  --find-links $(WHEELS) --generate-hashes --override requirements/train-overrides.txt -c requirements/.core.txt \
+	  --no-header --emit-find-links -o requirements/train.txt
+	rm -f requirements/.core.txt
+
+# TFLite int8 converter (onnx2tf + TensorFlow CPU, ~2.4 GB): optional, not part of CI.
+tflite-env: $(UV)
+	@if [ ! -f $(TFLITE_VENV)/.stamp ] || [ requirements/tflite.txt -nt $(TFLITE_VENV)/.stamp ]; then \
+	  rm -rf $(TFLITE_VENV) && $(UV) venv --quiet --python $(TRAIN_PY) $(TFLITE_VENV) && \
+	  VIRTUAL_ENV=$(TFLITE_VENV) $(UV) pip install --quiet --require-hashes -r requirements/tflite.txt && \
+	  VIRTUAL_ENV=$(TFLITE_VENV) $(UV) pip install --quiet --require-hashes --no-deps -r requirements/tflite-nodeps.txt && \
+	  touch $(TFLITE_VENV)/.stamp; fi
+
+tflite-lock: $(UV)
+	$(UV) pip compile --quiet requirements/tflite.in --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	  --generate-hashes --no-header -o requirements/tflite.txt
+	$(UV) pip compile --quiet requirements/tflite-nodeps.in --no-deps --python-version 3.11 \
+	  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header -o requirements/tflite-nodeps.txt
+
+# The training tests alone (the chain smoke test runs the training venv's clearway).
+test-train: install-dev train-env
+	$(BIN)/python -m pytest tests/test_datasets.py tests/test_training_chain.py

@@ -24,10 +24,11 @@ from .common import handle_errors
 @click.option("--split", default="val", show_default=True, help="split the report scores on")
 @click.option("--bench-frames", type=click.IntRange(min=0), default=50, show_default=True,
               help="frames timed per model with clearway bench (0: no timing)")
+@click.option("--tflite", is_flag=True, help="also TFLite full-int8 through onnx2tf (make tflite-env)")
 @click.option("--no-report", is_flag=True, help="export only")
 @handle_errors
 def command(model: str, data: str, out: str | None, imgsz: int | None, calib: int, calibration: str,
-            quantize_tail: bool, split: str, bench_frames: int, no_report: bool) -> None:
+            quantize_tail: bool, split: str, bench_frames: int, tflite: bool, no_report: bool) -> None:
     from ..datasets.yolo import read_yolo
     from ..errors import InputError
     from ..export.quantize import quantize_int8
@@ -51,25 +52,31 @@ def command(model: str, data: str, out: str | None, imgsz: int | None, calib: in
                               exclude_tail=not quantize_tail)
     click.echo(f"ONNX int8 (QDQ, per-channel, {min(calib, len(calib_imgs))} calibration images, {calibration}): "
                f"{int8_path}")
-    from ..export.tflite import tflite_status
+    models = [float_path, int8_path]
+    if tflite:
+        from ..export.report import model_summary
+        from ..export.tflite import export_tflite_int8
 
-    click.echo(f"TFLite int8: {tflite_status()}")
+        info = model_summary(float_path)
+        names = (["background"] if info["family"] == "fomo" else []) + info["names"]
+        models.append(export_tflite_int8(float_path, out_dir / f"{stem}_int8.tflite", calib_imgs, names, calib))
+        click.echo(f"TFLite int8 (onnx2tf, full integer, per-channel): {models[-1]}")
     if no_report:
         return
-    _report(float_path, int8_path, data, split, out_dir, bench_frames)
+    _report(models, data, split, out_dir, bench_frames)
 
 
-def _report(float_path: Path, int8_path: Path, data: str, split: str, out_dir: Path, bench_frames: int) -> None:
+def _report(models: list[Path], data: str, split: str, out_dir: Path, bench_frames: int) -> None:
     from ..export.report import detector_snippet, evaluate_model, model_summary, write_report
 
     scores, configs = [], []
-    for p in (float_path, int8_path):
+    for p in models:
         info = model_summary(p)
         s = evaluate_model(p, data, split)
         scores.append(s)
         conf = 0.5 if info["family"] == "fomo" else 0.25
-        cfg = out_dir / f"{p.stem}.toml"
-        cfg.write_text(detector_snippet(p, info["family"], info["names"], int(info["input"][-1]), conf))
+        cfg = out_dir / f"{p.stem}{'_tflite' if p.suffix == '.tflite' else ''}.toml"
+        cfg.write_text(detector_snippet(p, info["family"], info["names"], info["input"], conf))
         configs.append(cfg)
         click.echo(f"{p.name}: {s.family} on {s.images} {split} images: mAP50 {s.map50}, cell F1 {s.cell.get('f1')}, "
                    f"centroid P {s.centroid.get('precision')} R {s.centroid.get('recall')}")

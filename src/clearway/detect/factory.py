@@ -12,7 +12,8 @@ Family recognition from the tensor signature (``family="auto"``), first match wi
 
 Anything else is a :class:`ModelError` listing the inputs and outputs found.
 Labels: ``labels=`` option, else the registry entry's map (shipped or beside the model), else
-names embedded in the model (Ultralytics), else the family default (``coco80`` / ``coco91_ssd``).
+names embedded in the model (Ultralytics, ``clearway export`` ONNX), else ``<model stem>_labels.txt``
+beside the model (``clearway export`` TFLite), else the family default (``coco80`` / ``coco91_ssd``).
 """
 
 from __future__ import annotations
@@ -91,6 +92,9 @@ def _labels_for(path: Path, entry: ModelEntry | None, family: str, labels: Any,
         names = embedded_names(path, dict(meta))
         if names:
             return names
+        beside = path.with_name(f"{path.stem}_labels.txt")  # `clearway export` TFLite / shared FOMO convention
+        if beside.is_file():
+            lines = read_labels(beside)
     if lines is None:
         if family == "ssd":
             lines = shipped_labels("coco91_ssd")

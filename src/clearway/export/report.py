@@ -113,12 +113,12 @@ def markdown(scores: list[ModelScores], data: str, split: str) -> str:
         lines.append(f"| `{Path(s.model).name}` | {s.family} | {s.images} | {_fmt(s.map50)} | {_fmt(s.map50_95)} | "
                      f"{_fmt(s.cell.get('precision'))} | {_fmt(s.cell.get('recall'))} | {_fmt(s.cell.get('f1'))} | "
                      f"{_fmt(s.centroid.get('precision'))} | {_fmt(s.centroid.get('recall'))} |")
-    if len(scores) == 2 and scores[0].map50 is not None and scores[1].map50 is not None:
-        lines += ["", f"int8 - float mAP50: {scores[1].map50 - scores[0].map50:+.3f}"]
-    if len(scores) == 2 and scores[0].family == "fomo":
-        a, b = scores[0].cell.get("f1"), scores[1].cell.get("f1")
+    for s in scores[1:]:
+        if scores[0].map50 is not None and s.map50 is not None:
+            lines += ["", f"`{Path(s.model).name}` - float mAP50: {s.map50 - scores[0].map50:+.3f}"]
+        a, b = scores[0].cell.get("f1"), s.cell.get("f1")
         if a is not None and b is not None and not (math.isnan(a) or math.isnan(b)):
-            lines += ["", f"int8 - float cell F1: {b - a:+.3f}"]
+            lines += ["", f"`{Path(s.model).name}` - float cell F1: {b - a:+.3f}"]
     return "\n".join(lines) + "\n"
 
 
@@ -144,7 +144,10 @@ def detector_snippet(model: Path, family: str, names: list[str], imgsz: int | No
 
 
 def model_summary(model: Path) -> dict[str, Any]:
+    """Family, class names (detector ids in order) and input side of an exported model."""
+    from ..detect.base import input_layout
     from ..detect.factory import load_detector
 
     d = load_detector(model)
-    return {"family": d.family, "names": [n for k, n in sorted(d.names.items())], "input": d.session.inputs[0].shape}
+    _, h, _ = input_layout(d.session.inputs[0])
+    return {"family": d.family, "names": [n for k, n in sorted(d.names.items())], "input": h}

@@ -11,8 +11,8 @@ path), trained from scratch. Before Ultralytics starts, everything it would fetc
 
 CPU-friendly defaults: 320 px, batch 16, 1 data-loader worker, RAM image cache, ``torch`` threads =
 cores (``threads``: on a shared, oversubscribed machine 1 thread is several times faster, as
-OpenMP threads spin-wait for each other). Output in ``<project>/<name>`` exactly as Ultralytics writes it (``weights/best.pt``,
-``results.csv``, ``args.yaml``).
+OpenMP threads spin-wait for each other). Output in ``<project>/<name>`` exactly as Ultralytics
+writes it (``weights/best.pt``, ``results.csv``, ``args.yaml``).
 """
 
 from __future__ import annotations
