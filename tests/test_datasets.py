@@ -278,3 +278,15 @@ def test_cli_convert_split_check(tmp_path):
     assert r.exit_code == 2 and "is not empty" in r.output
     r = CliRunner().invoke(cli, ["data", "convert", str(tmp_path / "out" / "labels"), str(tmp_path / "o2")])
     assert r.exit_code == 2 and "cannot tell the annotation format" in r.output
+
+
+def test_data_yaml_given_by_a_relative_path(tmp_path, monkeypatch):
+    """Regression: a data.yaml without `path`, named relative to the working folder, resolved its split
+    lists against the folder twice (runs/data/x/runs/data/x/train.txt)."""
+    src = tmp_path / "voc"
+    _img(src / "a.jpg")
+    (src / "a.xml").write_text(VOC)
+    convert(src, tmp_path / "runs" / "data" / "x", ratios=None)
+    monkeypatch.chdir(tmp_path)
+    ds, splits = read_yolo(Path("runs/data/x/data.yaml"))
+    assert [p.name for p in splits["train"]] == ["a.jpg"] and len(ds.samples[0].boxes) == 2

@@ -113,13 +113,13 @@ def test_chain_convert_train_export_pipeline(tmp_path, monkeypatch):
     assert "8 images" in out
     yml = data / "data.yaml"
     out = _run(exe, "train", "yolo", "--data", str(yml), "--epochs", "1", "--imgsz", "64", "--batch", "4",
-               "--project", str(tmp_path / "runs"), "--name", "yolo", "--no-cache")
+               "--project", str(tmp_path / "runs"), "--name", "yolo", "--no-cache", "--threads", "1")
     best = tmp_path / "runs" / "yolo" / "weights" / "best.pt"
     assert best.is_file(), out
     _run(exe, "export", str(best), "--data", str(yml), "--calib", "4", "--bench-frames", "2",
          "--out", str(tmp_path / "yexp"))
     out = _run(exe, "train", "fomo", "--data", str(yml), "--epochs", "1", "--imgsz", "64", "--batch", "4",
-               "--project", str(tmp_path / "runs"), "--name", "fomo")
+               "--project", str(tmp_path / "runs"), "--name", "fomo", "--threads", "1")
     _run(exe, "export", str(tmp_path / "runs" / "fomo" / "best.pt"), "--data", str(yml), "--calib", "4",
          "--bench-frames", "0", "--out", str(tmp_path / "fexp"))
     report = (tmp_path / "yexp" / "export_report.md").read_text()
