@@ -73,9 +73,10 @@ def _run(exe: Path, *args: str, timeout: float = 300) -> str:
     return p.stdout
 
 
-def _in_every_preset(model: Path, names: list[str], frames: list[np.ndarray]) -> None:
-    """The exported file runs in each preset's pipeline with its own labels (stereo presets get the frame
-    as both views)."""
+def _in_every_preset(model: Path, names: list[str], frames: list[np.ndarray], calibration: Path,
+                     pair: tuple[np.ndarray, np.ndarray]) -> None:
+    """The exported file runs in each preset's pipeline with its own labels (the stereo vehicle preset on
+    a real rectified pair with its calibration)."""
     from clearway.pipeline import Pipeline
     from clearway.types import Frame
 
@@ -86,11 +87,14 @@ def _in_every_preset(model: Path, names: list[str], frames: list[np.ndarray]) ->
                                                       "input_size": None, "classes": None, "grayscale": False,
                                                       "track": False},
                                          "speech": {"enabled": False},
+                                         **({"stereo": {"calibration": str(calibration)}} if preset == "vehicle"
+                                            else {}),
                                          "output": {"video": None, "jsonl": None, "udp": None, "serial": None,
                                                     "show": False}})
         with Pipeline.from_config(cfg) as pipe:
-            for i, f in enumerate(frames):
-                res = pipe.process(Frame(image=f, index=i, timestamp=i / 10, right=f.copy()))
+            views = [pair] if preset == "vehicle" else [(f, None) for f in frames]
+            for i, (left, right) in enumerate(views):
+                res = pipe.process(Frame(image=left, index=i, timestamp=i / 10, right=right))
                 assert not res.errors, (preset, res.errors)
                 assert res.detections is not None and set(res.detections.names.values()) <= set(names) | {""}
                 assert res.grid is not None
@@ -125,9 +129,12 @@ def test_chain_convert_train_export_pipeline(tmp_path, monkeypatch):
     report = (tmp_path / "yexp" / "export_report.md").read_text()
     assert "best_float.onnx" in report and "best_int8.onnx" in report and "clearway bench" in report
     frames = [cv2.imread(str(p)) for p in sorted((data / "images").glob("*.jpg"))[:2]]
-    _in_every_preset(tmp_path / "yexp" / "best_float.onnx", ["Stairs"], frames)
-    _in_every_preset(tmp_path / "yexp" / "best_int8.onnx", ["Stairs"], frames)
-    _in_every_preset(tmp_path / "fexp" / "best_int8.onnx", ["Stairs"], frames)
+    kitti = shared_path("data", "stereo", "kitti_object_000107")  # the vehicle preset's stereo rig
+    calib, pair = kitti / "calib" / "000107.txt", (cv2.imread(str(kitti / "image_2" / "000107.png")),
+                                                    cv2.imread(str(kitti / "image_3" / "000107.png")))
+    for model in (tmp_path / "yexp" / "best_float.onnx", tmp_path / "yexp" / "best_int8.onnx",
+                  tmp_path / "fexp" / "best_int8.onnx"):
+        _in_every_preset(model, ["Stairs"], frames, calib, pair)
     fomo = load_detector(tmp_path / "fexp" / "best_int8.onnx")
     assert fomo.family == "fomo" and fomo.session.outputs[0].shape == [1, 8, 8, 2]
     assert sys.executable  # the chain ran in the training venv; this process only loaded the results
