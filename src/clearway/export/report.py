@@ -4,7 +4,9 @@
 * cells: the pipeline's obstacle grid (``rows x cols``, default 6 x 8). Predicted grid: YOLO boxes with
   ``conf >= grid_conf`` through :func:`~clearway.grid.projection.project_boxes`, FOMO score map through
   :func:`~clearway.grid.projection.project_score_map` at ``grid_conf``; ground-truth grid: the labelled
-  boxes through ``project_boxes``. Precision / recall / F1 over every cell of every image.
+  boxes through ``project_boxes``. Precision / recall / F1 over every cell of every image. ``cell_centroid``:
+  the same prediction against the cells that hold a labelled box's centre -- what a centroid model
+  (FOMO) is trained to mark; a big box covers many cells but has one centre.
 * centroids (FOMO; YOLO box centres likewise): a predicted centroid is right when it lies inside a not
   yet matched labelled box of its class (:func:`clearway.train.fomo_targets.match_centroids`).
 """
@@ -32,6 +34,7 @@ class ModelScores:
     map50: float | None = None
     map50_95: float | None = None
     cell: dict[str, float] = field(default_factory=dict)
+    cell_centroid: dict[str, float] = field(default_factory=dict)
     centroid: dict[str, float] = field(default_factory=dict)
 
 
@@ -62,7 +65,7 @@ def evaluate_model(model: str | Path, data: str | Path, split: str = "val", *, r
         {v: k for k, v in det.names.items()}
     gts, preds = {}, {}
     ctp = cfp = cfn = 0
-    cells_p, cells_t = [], []
+    cells_p, cells_t, cells_c = [], [], []
     for p in splits[split][:limit]:
         s = by_path.get(p)
         img = cv2.imread(str(p), cv2.IMREAD_COLOR) if s is not None else None
@@ -76,6 +79,12 @@ def evaluate_model(model: str | Path, data: str | Path, split: str = "val", *, r
         gts[key] = GroundTruth(gxy, gcls, w, h)
         preds[key] = d
         truth = project_boxes(gxy, (float(w), float(h)), rows, cols)
+        centre_cells = np.zeros((rows, cols), bool)
+        for x1, y1, x2, y2 in gxy:
+            r = min(rows - 1, int((y1 + y2) / 2 / h * rows))
+            c = min(cols - 1, int((x1 + x2) / 2 / w * cols))
+            centre_cells[r, c] = True
+        cells_c.append(centre_cells)
         if family == "fomo":
             pred_cells = project_score_map(det.score_map, rows, cols, conf_grid)
         else:
@@ -90,9 +99,12 @@ def evaluate_model(model: str | Path, data: str | Path, split: str = "val", *, r
         ctp, cfp, cfn = ctp + t, cfp + f, cfn + n
     if not gts:
         raise InputError(f"no readable image in the '{split}' split of {data}")
-    pc, tc = np.stack(cells_p), np.stack(cells_t)
-    tp, fp, fn = int((pc & tc).sum()), int((pc & ~tc).sum()), int((~pc & tc).sum())
-    out = ModelScores(str(model), family, len(gts), cell=_prf(tp, fp, fn) | {"conf": conf_grid},
+    pc, tc, cc = np.stack(cells_p), np.stack(cells_t), np.stack(cells_c)
+
+    def cells(truth: np.ndarray) -> dict[str, float]:
+        return _prf(int((pc & truth).sum()), int((pc & ~truth).sum()), int((~pc & truth).sum())) | {"conf": conf_grid}
+
+    out = ModelScores(str(model), family, len(gts), cell=cells(tc), cell_centroid=cells(cc),
                       centroid=_prf(ctp, cfp, cfn))
     if family != "fomo":
         m = coco_map(gts, preds)
@@ -107,11 +119,12 @@ def _fmt(x: float | None) -> str:
 def markdown(scores: list[ModelScores], data: str, split: str) -> str:
     """A Markdown table of the scores (one row per model)."""
     lines = [f"Validation split `{split}` of `{data}`; cells on the 6 x 8 grid.", "",
-             "| model | family | images | mAP50 | mAP50-95 | cell P | cell R | cell F1 | centroid P | centroid R |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | family | images | mAP50 | mAP50-95 | cell P | cell R | cell F1 | centre-cell F1 | centroid P "
+             "| centroid R |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in scores:
         lines.append(f"| `{Path(s.model).name}` | {s.family} | {s.images} | {_fmt(s.map50)} | {_fmt(s.map50_95)} | "
                      f"{_fmt(s.cell.get('precision'))} | {_fmt(s.cell.get('recall'))} | {_fmt(s.cell.get('f1'))} | "
+                     f"{_fmt(s.cell_centroid.get('f1'))} | "
                      f"{_fmt(s.centroid.get('precision'))} | {_fmt(s.centroid.get('recall'))} |")
     for s in scores[1:]:
         if scores[0].map50 is not None and s.map50 is not None:
