@@ -136,5 +136,5 @@ def test_chain_convert_train_export_pipeline(tmp_path, monkeypatch):
                   tmp_path / "fexp" / "best_int8.onnx"):
         _in_every_preset(model, ["Stairs"], frames, calib, pair)
     fomo = load_detector(tmp_path / "fexp" / "best_int8.onnx")
-    assert fomo.family == "fomo" and fomo.session.outputs[0].shape == [1, 8, 8, 2]
+    assert fomo.family == "fomo" and tuple(fomo.session.outputs[0].shape) == (1, 8, 8, 2)
     assert sys.executable  # the chain ran in the training venv; this process only loaded the results
