@@ -58,7 +58,11 @@ def command(model: str, data: str, out: str | None, imgsz: int | None, calib: in
         from ..export.tflite import export_tflite_int8
 
         info = model_summary(float_path)
-        names = (["background"] if info["family"] == "fomo" else []) + info["names"]
+        if info["family"] != "fomo":
+            raise InputError("--tflite is for FOMO models: onnx2tf's full-integer YOLO puts one int8 scale on the "
+                             "head's concat of pixel boxes and 0..1 scores (scale 1.9 measured), which erases the "
+                             "scores; use the ONNX int8 model (docs/training.md)")
+        names = ["background", *info["names"]]
         models.append(export_tflite_int8(float_path, out_dir / f"{stem}_int8.tflite", calib_imgs, names, calib))
         click.echo(f"TFLite int8 (onnx2tf, full integer, per-channel): {models[-1]}")
     if no_report:
