@@ -118,6 +118,8 @@ def train_yolo(s: TrainSettings) -> Path:
         raise ConfigError(f"train: epochs >= 1, batch >= 1 and imgsz a multiple of 32 (got epochs={s.epochs}, "
                           f"imgsz={s.imgsz}, batch={s.batch})")
     check_data(Path(s.data))
+    if Path(s.model).suffix == ".pt":
+        resolve_model(s.model)  # refuse a download before loading the heavy stack
     import_ultralytics()
     import torch
     from ultralytics import YOLO
