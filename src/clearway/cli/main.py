@@ -8,7 +8,8 @@ import click
 
 from .. import __version__
 
-SUBCOMMANDS = ("run", "demo", "bench", "eval", "batch", "models", "calibrate", "web", "info")
+SUBCOMMANDS = ("run", "demo", "bench", "eval", "batch", "models", "calibrate", "web", "info",
+               "data", "train", "export")  # training: datasets -> models -> edge formats
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
