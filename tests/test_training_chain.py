@@ -82,7 +82,7 @@ def _in_every_preset(model: Path, names: list[str], frames: list[np.ndarray], ca
 
     det = load_detector(model)
     assert [n for _, n in sorted(det.names.items())] == names
-    for preset in PRESETS:
+    for preset in [p for p in PRESETS if p != "vehicle-quality"]:  # vehicle's detector, + seconds of HITNet
         cfg = load_config(None, preset, {"detector": {"enabled": True, "model": str(model), "family": "auto",
                                                       "input_size": None, "classes": None, "grayscale": False,
                                                       "track": False},

@@ -306,14 +306,19 @@ class Probes:
         dets = r.get("detections") or []
         tiers = Counter(d.get("tier", "?") for d in dets)
         levels = Counter(w["level"] for w in r.get("warnings", []) if w["kind"] == "collision")
+        level_of = {w.get("object_index"): w["level"] for w in r.get("warnings", []) if w["kind"] == "collision"}
         d = r["decision"]
-        ok = d["action"] != "forward" and tiers.get("far", 0) == 0 and levels.get("safe", 0) == 0 and \
-            (d["action"] == "stop" or not any(x.get("zone") == "center" for x in dets))
-        observed = (f"{len(dets)} objects, tiers {_fmt(tiers)}; collision {_fmt(levels)}; "
-                    f"{d['action']} ({d['rule']})")
+        # the vehicle preset's monocular geometry measures distances without stereo; only the objects left
+        # with an unknown distance must never read as far or safe, and stop the car when they are in the path
+        unknown = [i for i, x in enumerate(dets) if x.get("distance_m") is None]
+        ok = d["action"] != "forward" and all(dets[i].get("tier") != "far" and level_of.get(i) != "safe"
+                                              for i in unknown) and \
+            (d["action"] == "stop" or not any(dets[i].get("zone") == "center" for i in unknown))
+        observed = (f"{len(dets)} objects ({len(dets) - len(unknown)} with a monocular-geometry distance), tiers "
+                    f"{_fmt(tiers)}; collision {_fmt(levels)}; {d['action']} ({d['rule']})")
         return ProbeResult("3", "dead (black) right camera, vehicle preset, KITTI 000107",
-                           "no 'far' tier or 'safe' level for unknown distance; STOP for in-path objects",
-                           observed, "pass" if ok else "FAIL")
+                           "no 'far' tier or 'safe' level for an unknown distance; STOP for in-path objects of "
+                           "unknown distance; never FORWARD", observed, "pass" if ok else "FAIL")
 
     # -- item 4: mapping failures --------------------------------------------------------
 
