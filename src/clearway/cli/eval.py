@@ -102,24 +102,3 @@ def _faults(data: str, limit: int | None, json_out: str | None, progress: bool) 
     if failed:
         sys.exit(1)
 
-
-def _faults(data: str, limit: int | None, json_out: str | None, progress: bool) -> None:
-    import os
-    import sys
-
-    from ..errors import InputError
-    from ..eval.faults import run_faults, table
-
-    models = os.environ.get("CLEARWAY_MODEL_PATH", "").split(os.pathsep)[0] or None
-    if not Path(data, "video").is_dir():
-        raise InputError(f"{data}: not the shared data folder (no video/ inside); pass e.g. ../shared/data")
-    rows = run_faults(data, models, frames=limit or 30, progress=progress)
-    click.echo(table(rows))
-    failed = [r for r in rows if r.verdict == "FAIL"]
-    click.echo(f"\n{sum(r.verdict == 'pass' for r in rows)} pass, {len(failed)} FAIL, "
-               f"{sum(r.verdict == 'skip' for r in rows)} not probed here")
-    if json_out:
-        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_out).write_text(json.dumps([r.to_dict() for r in rows], indent=2), encoding="utf-8")
-    if failed:
-        sys.exit(1)
