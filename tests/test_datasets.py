@@ -116,7 +116,7 @@ def test_kitti_golden_and_bad(tmp_path):
 
 @pytest.mark.parametrize("header,row", [
     ("frame,xmin,xmax,ymin,ymax,class_id", "{f},{x1},{x2},{y1},{y2},{c}"),          # labels_train.csv
-    ("xmin,ymin,xmax,ymax,Frame,Label,Preview URL", "{x1},{y1},{x2},{y2},{f},{n},http://x"),  # CrowdAI variant
+    ("xmin,ymin,xmax,ymax,Frame,Label,Preview URL", "{x1},{y1},{x2},{y2},{f},{n},http://x.invalid"),  # CrowdAI variant
 ])
 def test_udacity_csv_golden(tmp_path, header, row):
     _img(tmp_path / "images" / "a.jpg")

@@ -23,6 +23,7 @@ object in the path is a STOP (rule ``stereo_down``) and nothing is FORWARD.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -218,6 +219,22 @@ class Pipeline:
         """Process frames lazily, in order."""
         for frame in frames:
             yield self.process(frame)
+
+    def with_outputs(self, outputs: Sequence[Stage]) -> Pipeline:
+        """The same stages (models, state, thread pool shared) plus ``outputs`` appended to the outputs
+        group; closing the returned pipeline closes only those extra stages (e.g. one input's files)."""
+        view = copy.copy(self)
+        view.groups = {**self.groups, "outputs": [*self.groups["outputs"], *outputs]}
+        extra = list(outputs)
+
+        def close() -> None:
+            for stage in extra:
+                fn = getattr(stage, "close", None)
+                if callable(fn):
+                    fn()
+
+        view.close = close  # type: ignore[method-assign]
+        return view
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -10,7 +10,6 @@ An :class:`EvalWorker` scores one dataset with :func:`clearway.eval.dispatch.eva
 
 from __future__ import annotations
 
-import copy
 import json
 import os
 import shutil
@@ -81,19 +80,6 @@ class RunWorker:
         self._runner: Any = None
         self._stop = threading.Event()
 
-    def _view(self, outputs: Any) -> Any:
-        """The shared pipeline with this input's outputs stage; closing it closes only those outputs."""
-        view = copy.copy(self.pipeline)
-        view.groups = {**self.pipeline.groups, "outputs": [*self.pipeline.groups["outputs"],
-                                                            *([outputs] if outputs is not None else [])]}
-
-        def close() -> None:
-            if outputs is not None:
-                outputs.close()
-
-        view.close = close
-        return view
-
     def stop(self) -> None:
         """Stop the input being run after its current frame (thread-safe); it is published as it stands."""
         self._stop.set()
@@ -130,7 +116,8 @@ class RunWorker:
                 if self._stop.is_set():
                     runner.stop("batch stop")
 
-            summary = run(item.spec, cfg, pipeline=self._view(outputs), max_frames=self.max_frames,
+            view = self.pipeline.with_outputs([outputs] if outputs is not None else [])
+            summary = run(item.spec, cfg, pipeline=view, max_frames=self.max_frames,
                           on_result=on_result, on_start=on_start).to_dict()
             self._runner = None
             if progress is not None:
