@@ -124,4 +124,4 @@ tflite-lock: $(UV)
 
 # The training tests alone (the chain smoke test runs the training venv's clearway).
 test-train: install-dev train-env
-	$(BIN)/python -m pytest tests/test_datasets.py tests/test_training_chain.py
+	$(BIN)/python -m pytest tests/datasets/test_datasets.py tests/e2e/test_training_chain.py

@@ -1,58 +1,23 @@
-"""Shared test helpers. Real fixtures come from ``CLEARWAY_FIXTURES`` (default ``../shared``).
+"""Fixtures shared by every test folder. Plain helpers live in ``tests/support`` (imported normally).
 
-A test that needs a fixture calls :func:`shared_path` (or :func:`asset_path` for
-the Ultralytics sample images). When the file is absent the test is skipped
-with the reason, except under ``CI=true`` where a missing fixture fails.
+``shared`` and ``assets`` are :func:`support.paths.shared_path` and :func:`support.paths.asset_path`:
+a missing fixture file skips the test with the reason, or fails it under ``CI=true``.
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
-
-
-def fixtures_root() -> Path:
-    return Path(os.environ.get("CLEARWAY_FIXTURES", REPO.parent / "shared")).resolve()
-
-
-def assets_root() -> Path:
-    """Sample images (bus.jpg, zidane.jpg) unpacked by ``make assets`` from the ultralytics wheel."""
-    return Path(os.environ.get("CLEARWAY_ASSETS", REPO / ".cache" / "assets")).resolve()
-
-
-def _missing(what: str, path: Path) -> None:
-    msg = f"fixture {what} not found at {path}"
-    if IN_CI:
-        pytest.fail(f"{msg} (under CI=true a missing fixture is a failure)")
-    pytest.skip(msg)
-
-
-def shared_path(*parts: str) -> Path:
-    """Path of a file or folder under the shared fixtures; skip (or fail in CI) when absent."""
-    path = fixtures_root().joinpath(*parts)
-    if not path.exists():
-        _missing("/".join(parts), path)
-    return path
-
-
-def asset_path(name: str) -> Path:
-    path = assets_root() / name
-    if not path.exists():
-        _missing(name, path)
-    return path
+from support.paths import asset_path, shared_path
 
 
 @pytest.fixture
 def shared():
-    """The :func:`shared_path` helper as a fixture."""
+    """The :func:`support.paths.shared_path` helper as a fixture."""
     return shared_path
 
 
 @pytest.fixture
 def assets():
+    """The :func:`support.paths.asset_path` helper as a fixture."""
     return asset_path

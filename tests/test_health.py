@@ -11,7 +11,7 @@ from clearway.eval.faults import covered_frame
 from clearway.health import FrameHealthMonitor, assess, image_stats, thumbnail
 from clearway.types import Frame
 
-from conftest import shared_path
+from support.paths import shared_path
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".ppm")
 

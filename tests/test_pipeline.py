@@ -1,47 +1,11 @@
-import time
-
 import numpy as np
 import pytest
 
-from clearway import Action, Decision, Detections, Frame, ObstacleGrid
+from clearway import Action, Frame
 from clearway.config import load_config
-from clearway.pipeline import FunctionStage, Pipeline, timer
+from clearway.pipeline import FunctionStage, Pipeline
 
-
-class FakeDetector:
-    name = "fake_detector"
-
-    def __init__(self, fail_on=(), delay=0.0):
-        self.fail_on = set(fail_on)
-        self.delay = delay
-
-    def __call__(self, result):
-        if result.frame.index in self.fail_on:
-            raise RuntimeError("model hang")
-        with timer(result, "fake_detector.inference"):
-            time.sleep(self.delay)
-        result.detections = Detections([[0, 0, 10, 10]], [0.9], [0], {0: "person"})
-
-
-class FakeDepth:
-    name = "fake_depth"
-
-    def __init__(self, delay=0.0):
-        self.delay = delay
-
-    def __call__(self, result):
-        time.sleep(self.delay)
-
-
-def fake_grid(result):
-    occ = np.zeros((6, 8), bool)
-    occ[0, 0] = len(result.detections) > 0
-    result.grid = ObstacleGrid(occ)
-
-
-def fake_decide(result):
-    blocked = result.grid.occupancy.any()
-    result.decision = Decision(Action.STOP if blocked else Action.FORWARD, "x")
+from support.fake_stages import FakeDepth, FakeDetector, fake_decide, fake_grid
 
 
 def frames(n):
@@ -80,25 +44,13 @@ def test_perception_runs_concurrently():
     assert t_par < 0.8 * t_seq
 
 
-def build_fake_detector(config, delay=0.0):
-    return FakeDetector(delay=delay)
-
-
-def build_fake_grid(config):
-    return FunctionStage("grid", fake_grid)
-
-
-def build_fake_decide(config):
-    return FunctionStage("decide", fake_decide)
-
-
 def test_pipeline_from_config_with_extra_stages():
     cfg = load_config(overrides={
         "reasoning": {"enabled": False},
         "pipeline": {"extra_stages": [
-            {"group": "perception", "factory": "test_pipeline:build_fake_detector", "options": {"delay": 0.0}},
-            {"group": "mapping", "factory": "test_pipeline:build_fake_grid"},
-            {"group": "reasoning", "factory": "test_pipeline:build_fake_decide"},
+            {"group": "perception", "factory": "support.fake_stages:build_fake_detector", "options": {"delay": 0.0}},
+            {"group": "mapping", "factory": "support.fake_stages:build_fake_grid"},
+            {"group": "reasoning", "factory": "support.fake_stages:build_fake_decide"},
         ]},
     })
     with Pipeline.from_config(cfg) as pipe:

@@ -3,7 +3,7 @@
     .venv/bin/python docs/robotics/make_layout.py   # rewrites the layout next to this file
 
 Image (camera + boxes + decision text) on the left; on the right the obstacle grid in a top-down 3-D view
-and the decision JSON. A test regenerates it and compares (tests/test_bridges_layout.py).
+and the decision JSON. A test regenerates it and compares (tests/bridges/test_layout.py).
 """
 
 from __future__ import annotations

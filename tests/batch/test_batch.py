@@ -26,7 +26,7 @@ from clearway.cli.main import cli
 from clearway.config import load_config
 from clearway.errors import ConfigError, InputError
 
-from conftest import shared_path
+from support.paths import shared_path
 
 FRAMES = 16
 VOLATILE = {"timings_ms", "wall_time", "run_id", "timings"}

@@ -2,13 +2,11 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from benchstages import write_config
 from clearway.bench import micro
 from clearway.bench import pipeline_bench as pb
 from clearway.cli.main import cli
@@ -16,7 +14,8 @@ from clearway.config import load_config
 from clearway.errors import InputError, SourceError
 from clearway.pipeline import Pipeline
 
-from conftest import REPO, shared_path
+from support.fake_stages import write_config
+from support.paths import REPO, TESTS, shared_path
 
 
 def test_bench_pipeline_stats_and_fps(tmp_path):
@@ -174,7 +173,7 @@ def test_cli_bench_reports_failures(tmp_path):
 
 def test_cli_bench_subprocess_end_to_end(tmp_path):
     cfg = write_config(tmp_path / "standin.toml")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO / "src"), str(Path(__file__).parent)])}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO / "src"), str(TESTS)])}
     out = subprocess.run([sys.executable, "-m", "clearway.cli.main", "bench", "--quick", "--config", str(cfg)],
                          capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr

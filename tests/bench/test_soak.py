@@ -5,7 +5,7 @@ import json
 
 from clearway.bench.soak import main, run_soak, summarise
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def test_short_fault_soak_sends_stop_within_1s_of_every_fault(tmp_path, monkeypatch):

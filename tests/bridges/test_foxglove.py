@@ -10,9 +10,10 @@ import time
 
 import pytest
 
-from bridges_util import make_result
 from clearway.bridges.ros_schemas import TOPICS
 from clearway.config import Config
+
+from support.bridges import make_result
 
 pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets")

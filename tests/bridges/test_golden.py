@@ -1,6 +1,6 @@
 """Golden CDR bytes, one message per type: what a ROS 2 subscriber receives must not change silently.
 
-Regenerate (after a deliberate change) with ``CLEARWAY_REGEN_GOLDEN=1 pytest tests/test_bridges_golden.py``.
+Regenerate (after a deliberate change) with ``CLEARWAY_REGEN_GOLDEN=1 pytest tests/bridges/test_golden.py``.
 """
 
 from __future__ import annotations
@@ -10,13 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from bridges_util import make_result
 from clearway.bridges import ros_messages as rm
 from clearway.bridges.ros_schemas import TOPIC_BY_KEY
 
+from support.bridges import make_result
+
 pytest.importorskip("mcap_ros2")
 
-GOLDEN = Path(__file__).parent / "golden" / "bridges"
+GOLDEN = Path(__file__).parent / "golden"
 NS = 1_700_000_000_123_456_789
 
 
@@ -45,8 +46,9 @@ def test_golden_bytes_decode_with_rosbags():
     """The golden bytes read back with an independent decoder (rosbags) built from our ros2msg text."""
     from types import SimpleNamespace
 
-    from bridges_util import rosbags_decoder
     from clearway.bridges.ros_schemas import msgdef
+
+    from support.bridges import rosbags_decoder
 
     pytest.importorskip("rosbags")
     schemas = [SimpleNamespace(name=t.datatype, data=msgdef(t.datatype).encode()) for t in TOPIC_BY_KEY.values()]

@@ -5,13 +5,14 @@ from __future__ import annotations
 import importlib.util
 import json
 import re
-from pathlib import Path
 
 import pytest
 
 from clearway.bridges.ros_schemas import TOPICS
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "robotics"
+from support.paths import REPO
+
+DOCS = REPO / "docs" / "robotics"
 
 
 def test_layout_file_is_current_and_names_real_topics():

@@ -11,9 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bridges_util import make_result
 from clearway.bridges.mavlink import UINT16_MAX, SectorLayout, column_distances_cm, sector_distances
 from clearway.types import ObstacleGrid
+
+from support.bridges import make_result
 
 
 def test_columns_follow_the_pinhole_not_a_linear_split():

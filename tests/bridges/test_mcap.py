@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from bridges_util import make_result, read_mcap, rosbags_decoder
 from clearway.bridges.ros_schemas import TOPICS
 from clearway.config import Config
 from clearway.errors import OutputError
 
-from conftest import shared_path
+from support.bridges import make_result, read_mcap, rosbags_decoder
+from support.paths import shared_path
 
 pytest.importorskip("mcap_ros2")
 

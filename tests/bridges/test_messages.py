@@ -10,10 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bridges_util import make_result
 from clearway.bridges import ros_messages as rm
 from clearway.bridges.ros_schemas import TOPICS, msgdef
 from clearway.types import Detections
+
+from support.bridges import make_result
 
 NS = 1_700_000_000_123_456_789
 CAM = rm.Camera.from_hfov(640, 480, 60.0)

@@ -6,10 +6,11 @@ import time
 
 import pytest
 
-from bridges_util import make_result
 from clearway.bridges.ros_node import rclpy_available
 from clearway.config import Config
 from clearway.errors import MissingExtraError
+
+from support.bridges import make_result
 
 REASON = rclpy_available()
 

@@ -21,7 +21,7 @@ from clearway.datasets.udacity import read_udacity_csv
 from clearway.datasets.voc import read_voc
 from clearway.errors import InputError
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def _img(path: Path, w: int = 200, h: int = 100) -> Path:

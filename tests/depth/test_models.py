@@ -17,7 +17,7 @@ from clearway.depth.specs import IMAGENET_MEAN, IMAGENET_STD, get_spec, recognis
 from clearway.depth.uncertainty import TTAParams, apply_tta, dropout_nodes, invert_tta, mc_statistics, tta_schedule
 from clearway.errors import ConfigError, InputError, ModelError
 
-from conftest import shared_path
+from support.paths import shared_path
 
 onnx = pytest.importorskip("onnx")
 from onnx import TensorProto, helper  # noqa: E402

@@ -14,7 +14,7 @@ from clearway.errors import ConfigError
 from clearway.pipeline import FunctionStage, Pipeline
 from clearway.types import Decision, Detections, Frame
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def kitti_detections(label_file) -> Detections:

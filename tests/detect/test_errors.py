@@ -3,31 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-import onnx
 import pytest
-from onnx import TensorProto, helper
 
 from clearway.detect import load_detector
 from clearway.errors import ConfigError, InputError, ModelError
 from clearway.runtime import open_session
 
-from conftest import shared_path
-
-
-def _onnx_model(path, in_shape, outputs):
-    """An ONNX model with one image input and constant outputs ``{name: array}``."""
-    inp = helper.make_tensor_value_info("images", TensorProto.FLOAT, in_shape)
-    nodes, outs = [], []
-    for name, arr in outputs.items():
-        arr = np.asarray(arr, np.float32)
-        nodes.append(helper.make_node("Constant", [], [name], value=helper.make_tensor(
-            name + "_v", TensorProto.FLOAT, arr.shape, arr.ravel().tolist())))
-        outs.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, list(arr.shape)))
-    graph = helper.make_graph(nodes, "g", [inp], outs)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
-    model.ir_version = 8
-    onnx.save(model, str(path))
-    return path
+from support.media import onnx_model
+from support.paths import shared_path
 
 
 def test_truncated_and_non_model_files(tmp_path):
@@ -51,7 +34,7 @@ def test_truncated_and_non_model_files(tmp_path):
 
 
 def test_unknown_signature_lists_tensors(tmp_path):
-    path = _onnx_model(tmp_path / "odd.onnx", [1, 3, 64, 64], {"embedding": np.zeros((1, 128))})
+    path = onnx_model(tmp_path / "odd.onnx", [1, 3, 64, 64], {"embedding": np.zeros((1, 128))})
     with pytest.raises(ModelError) as exc:
         load_detector(path)
     msg = str(exc.value)
@@ -121,6 +104,6 @@ def test_pt_without_ultralytics_names_the_extra(tmp_path):
 
 
 def test_anchor_based_yolov5_head_is_refused(tmp_path):
-    path = _onnx_model(tmp_path / "v5.onnx", [1, 3, 320, 320], {"output0": np.zeros((1, 3 * 2100, 85))})
+    path = onnx_model(tmp_path / "v5.onnx", [1, 3, 320, 320], {"output0": np.zeros((1, 3 * 2100, 85))})
     with pytest.raises(ModelError, match="anchor-based YOLOv5"):
         load_detector(path)

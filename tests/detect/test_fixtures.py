@@ -16,7 +16,7 @@ import pytest
 from clearway.detect import load_detector
 from clearway.runtime import open_session
 
-from conftest import asset_path, shared_path
+from support.paths import asset_path, shared_path
 
 TOL_PX = 3.0
 

@@ -8,9 +8,9 @@ import pytest
 
 from clearway.detect import RELEVANT_CLASSES, dilate_boxes, load_detector
 from clearway.detect.yolo import YoloDetector
-from test_detect_errors import _onnx_model
 
-from conftest import asset_path, shared_path
+from support.media import onnx_model
+from support.paths import asset_path, shared_path
 
 
 def test_dilate_box_seed003_alpha():
@@ -68,7 +68,7 @@ def _head(n=50, nc=3, normalised=False, size=320):
 def test_yolo_head_layouts_and_box_units(tmp_path, normalised, channels_last):
     pred = _head(normalised=normalised)
     out = pred.T[None] if channels_last else pred[None]
-    path = _onnx_model(tmp_path / "head.onnx", [1, 3, 320, 320], {"output0": out})
+    path = onnx_model(tmp_path / "head.onnx", [1, 3, 320, 320], {"output0": out})
     det = load_detector(path, family="yolo", labels=["a", "b", "c"])
     assert isinstance(det, YoloDetector)
     img = np.zeros((320, 320, 3), np.uint8)
@@ -84,7 +84,7 @@ def test_nms_built_in_head_and_dynamic_input_size(tmp_path):
     rows[0, 0] = [10, 20, 110, 220, 0.9, 0]
     rows[0, 1] = [300, 300, 400, 420, 0.3, 5]
     rows[0, 2] = [0, 0, 50, 50, 0.01, 2]  # below conf
-    path = _onnx_model(tmp_path / "nms.onnx", ["batch", 3, "h", "w"], {"output0": rows})
+    path = onnx_model(tmp_path / "nms.onnx", ["batch", 3, "h", "w"], {"output0": rows})
     det = load_detector(path, input_size=640)  # recognised as yolo (NMS head), size from config
     assert det.head == "nms" and det.input_hw == (640, 640)
     img = np.zeros((640, 640, 3), np.uint8)

@@ -12,7 +12,7 @@ from clearway.errors import ConfigError
 from clearway.tracking import Tracker
 from clearway.types import Detections, Frame, FrameResult
 
-from conftest import asset_path, shared_path
+from support.paths import asset_path, shared_path
 
 
 @pytest.fixture

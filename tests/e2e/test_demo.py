@@ -1,4 +1,4 @@
-"""The demo's summary metrics (hand-computed cases) and the offline demo end to end (once the stages are merged)."""
+"""The demo's summary metrics (hand-computed cases) and the offline demo end to end."""
 
 from __future__ import annotations
 

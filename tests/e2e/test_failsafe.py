@@ -1,6 +1,6 @@
-"""Issue #15 (part 1): every fault we can name ends in STOP; unknown distance is never far or safe.
+"""Every fault we can name ends in STOP; unknown distance is never far or safe.
 
-Each test reproduces one numbered item of the issue on the real pipeline and the shared data.
+Each test provokes one fault on the real pipeline and the shared data.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from clearway.errors import ConfigError
 from clearway.pipeline import FunctionStage, Pipeline
 from clearway.types import Action, DepthMap, Detections, Frame
 
-from conftest import shared_path
+from support.paths import shared_path
 
 WALK = ("data", "video", "shakib75bd_test_video2.mp4")
 KITTI = ("data", "stereo", "kitti_object_000107")
@@ -50,7 +50,7 @@ def invoke(*args):
     return res
 
 
-# --------------------------------------------------------------------------- item 1: blind camera
+# --------------------------------------------------------------------------- blind camera
 
 
 def test_black_frames_stop_with_camera_blocked(tmp_path):
@@ -100,7 +100,7 @@ def test_one_pixel_image_is_not_upscaled_into_guidance(tmp_path):
     assert r["decision"]["action"] == "stop" and "1x1 pixels" in r["decision"]["reasons"][0]
 
 
-# --------------------------------------------------------------------------- item 2: NaN model
+# --------------------------------------------------------------------------- NaN model
 
 
 def test_nan_emitting_onnx_detector_stops(tmp_path):
@@ -116,7 +116,7 @@ def test_nan_emitting_onnx_detector_stops(tmp_path):
     assert r.detections is None  # the NaN output is not read as "no objects"
 
 
-# --------------------------------------------------------------------------- item 3: dead right camera
+# --------------------------------------------------------------------------- dead right camera
 
 
 def _kitti(width: int = 640):
@@ -210,7 +210,7 @@ def test_collision_level_of_unknown_distance_is_caution_even_when_tracked():
     assert levels == ["caution"] * 5
 
 
-# --------------------------------------------------------------------------- item 4: mapping failures
+# --------------------------------------------------------------------------- mapping failures
 
 
 def _desktop_with(stage, group: str = "mapping", **over):
@@ -273,7 +273,7 @@ def test_fusion_without_detector_stops_every_frame(tmp_path):
     assert all("mapping failed (fusion" in r["decision"]["reasons"][0] for r in recs)
 
 
-# --------------------------------------------------------------------------- item 5 and issue #16: start-up
+# --------------------------------------------------------------------------- start-up
 
 
 def test_face_only_model_is_refused_at_start_up():

@@ -6,17 +6,17 @@ import importlib.metadata as md
 import os
 import re
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from support.paths import REPO
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-REPO = Path(__file__).resolve().parents[1]
 CV2_DISTS = ("opencv-python", "opencv-python-headless", "opencv-contrib-python", "opencv-contrib-python-headless")
 
 

@@ -1,4 +1,4 @@
-"""Issue #15 'done when': the glasses, pi, desktop and vehicle presets detect a covered camera within
+"""Covered camera: the glasses, pi, desktop and vehicle presets detect a covered camera within
 0.5 s, through the real run loop on real footage; and the ``eval faults`` table."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from clearway.cli.main import cli
 from clearway.eval.faults import covered_frame, walk_frames
 
-from conftest import shared_path
+from support.paths import shared_path
 
 FPS = 30.0
 REAL, COVERED = 20, 30  # frames of real footage, then frames with a hand over the lens

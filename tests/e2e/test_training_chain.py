@@ -21,7 +21,7 @@ from clearway.errors import InputError
 from clearway.export.quantize import tail_nodes
 from clearway.train.ultralytics_train import check_data, resolve_model
 
-from conftest import IN_CI, REPO, shared_path
+from support.paths import IN_CI, REPO, shared_path
 
 TRAIN_BIN = REPO / ".venv-train" / "bin"
 

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import IN_CI, REPO, asset_path, shared_path
+from support.paths import IN_CI, REPO, TESTS, asset_path, shared_path
 
 pytestmark = pytest.mark.browser
 
@@ -159,7 +159,7 @@ class App:
 
     def drive(self, *args: str, timeout: float) -> dict:
         res = subprocess.run(
-            ["ip", "netns", "exec", self.netns, sys.executable, str(REPO / "tests" / "web_driver.py"), *args],
+            ["ip", "netns", "exec", self.netns, sys.executable, str(TESTS / "support" / "web_driver.py"), *args],
             capture_output=True, text=True, timeout=timeout, env=self.env,
         )
         assert res.returncode == 0, res.stderr[-3000:]

@@ -6,7 +6,7 @@ import pytest
 from clearway.errors import InputError
 from clearway.eval import labels as L
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def write_lines(path, lines):

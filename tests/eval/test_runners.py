@@ -5,16 +5,16 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from benchstages import write_config
 from clearway.cli.main import cli
 from clearway.config import load_config
 from clearway.errors import InputError
 from clearway.eval import labels as L
 from clearway.eval import report as R
 from clearway.eval import runners
-from clearway.types import Action, Decision, DepthMap, Detections, Disparity, Frame, FrameResult, ObstacleGrid
+from clearway.types import Action, Decision, Detections, Disparity, Frame, FrameResult, ObstacleGrid
 
-from conftest import shared_path
+from support.fake_stages import Oracle, ScaledDepth, write_config
+from support.paths import shared_path
 
 # --------------------------------------------------------------------------- detection: tiny known case
 
@@ -54,23 +54,6 @@ def test_map_crowd_regions_and_empty_predictions():
         runners.coco_detection_metrics(gt, pred * 2)
 
 
-class Oracle:
-    """A stand-in detector that returns the GT of the dataset, image by image, in reading order."""
-
-    name = "oracle"
-
-    def __init__(self, samples, names_to_coco=None):
-        self.samples = iter(samples)
-
-    def detect(self, image):
-        s = next(self.samples)
-        assert image.shape[:2] == (s.height, s.width)
-        keep = ~s.ignore
-        names = sorted(set(s.names))
-        ids = [names.index(n) for n in np.array(s.names)[keep]]
-        return Detections(s.xyxy[keep], np.full(int(keep.sum()), 0.9), ids, dict(enumerate(names)))
-
-
 def test_eval_detection_on_real_coco_with_oracle():
     data = shared_path("data", "detection", "coco128_train2017_subset")
     _, samples = L.read_detection_dataset(data)
@@ -91,21 +74,6 @@ def test_eval_detection_kitti_mapping_with_oracle():
 
 
 # --------------------------------------------------------------------------- depth and stereo with stand-ins
-
-
-class ScaledDepth:
-    """Stand-in depth model: GT x 1.1 where GT exists (10 m elsewhere)."""
-
-    name = "scaled-gt"
-
-    def __init__(self, samples):
-        self.samples = iter(samples)
-
-    def estimate(self, image):
-        gt = next(self.samples).gt()
-        metric = np.where(np.isfinite(gt), gt * 1.1, 10.0).astype(np.float32)
-        near = 1.0 / metric
-        return DepthMap((near - near.min()) / (near.max() - near.min()), metric_m=metric)
 
 
 def test_eval_depth_exact_with_stand_in():
@@ -275,8 +243,9 @@ def test_cli_eval_bad_input(tmp_path):
 
 
 def test_report_writes_all_plots(tmp_path):
-    from benchstages import write_config as wc
     from clearway.bench import pipeline_bench as pb
+
+    from support.fake_stages import write_config as wc
 
     cfg = load_config(wc(tmp_path / "s.toml"))
     bench = [pb.bench_config(cfg, "standin", n=5, warmup=1)]

@@ -10,7 +10,7 @@ import pytest
 
 from clearway.train.fomo_targets import blobs, centroid_targets, match_centroids, prf
 
-from conftest import REPO
+from support.paths import REPO
 
 
 def test_centroid_targets_mark_the_centre_cell():

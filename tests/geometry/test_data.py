@@ -35,7 +35,7 @@ def test_kitti_label_boxes_distance_within_10_percent(shared):
 
 
 def test_kitti_detector_distances_meet_the_issue_targets(shared):
-    """Done-when of issue #17: left image + calibration only, cars and pedestrians."""
+    """KITTI detector distances within the accuracy targets: left image + calibration only, cars and pedestrians."""
     from clearway.eval.distance import eval_distance
 
     cfg = load_config(overrides=["camera.height_m=1.65", "camera.horizon='auto'"])

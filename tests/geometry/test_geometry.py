@@ -1,4 +1,4 @@
-"""Monocular metric geometry (issue #17): exact formula cases, properties, bad inputs, the stage."""
+"""Monocular metric geometry: exact formula cases, properties, bad inputs, the stage."""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ import pytest
 from clearway.grid import block_reduce, cell_nearest, project_boxes, project_dense
 from clearway.grid.benchmarks import reference_project
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def test_coco_ground_truth_boxes_match_reference():

@@ -7,22 +7,7 @@ from clearway.grid import stage as grid_stage
 from clearway.pipeline import Pipeline
 from clearway.types import Action, DepthMap, Detections, Frame, FrameResult
 
-
-class BoxSource:
-    """A fake detector: one box per frame from a list (None = missed detection)."""
-
-    name = "fake_detector"
-
-    def __init__(self, boxes, distance=None):
-        self.boxes, self.distance = boxes, distance
-
-    def __call__(self, result):
-        b = self.boxes[result.frame.index]
-        if b is None:
-            result.detections = Detections.empty()
-        else:
-            d = None if self.distance is None else [self.distance]
-            result.detections = Detections([b], [0.9], [0], {0: "person"}, distance_m=d)
+from support.fake_stages import BoxSource
 
 
 def frames(n, w=640, h=480):

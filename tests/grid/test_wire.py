@@ -30,7 +30,9 @@ from clearway.grid.wire import (
 )
 from clearway.types import Action, ObstacleGrid
 
-HEADER = Path(__file__).resolve().parents[1] / "docs" / "clearway_grid.h"
+from support.paths import REPO
+
+HEADER = REPO / "docs" / "clearway_grid.h"
 
 
 def golden_grid():
@@ -76,7 +78,7 @@ def test_golden_mac_message():
 
 
 def test_foreign_sender_is_rejected_with_a_key():
-    """Issue #15 item 9: any sender's FORWARD was accepted (CRC only)."""
+    """With a key, a FORWARD from a sender without it is rejected (a CRC alone accepts any sender)."""
     plain = encode_message(ObstacleGrid(np.zeros((6, 8), bool)), 1, Action.FORWARD)
     with pytest.raises(InputError, match="no MAC"):
         decode_message(plain, key=KEY)
@@ -90,7 +92,7 @@ def test_foreign_sender_is_rejected_with_a_key():
 
 
 def test_out_of_range_cells_read_occupied():
-    """Issue #15 item 9: a 3x4 STOP message read as empty by 6x8 firmware."""
+    """A 3x4 STOP message read by 6x8 firmware: the cells outside 3x4 read occupied, not empty."""
     m = decode_message((GOLDEN / "wire_v2_3x4_stop.bin").read_bytes())
     assert (m.rows, m.cols, m.decision) == (3, 4, Action.STOP) and not m.occupancy.any()
     assert not m.cell(2, 3) and m.cell(3, 0) and m.cell(0, 4) and m.cell(5, 7) and m.cell(-1, 0)
@@ -332,7 +334,7 @@ def test_c_header_decodes_python_messages(tmp_path):
 
 @needs_gcc
 def test_c_header_mac_and_out_of_range(tmp_path):
-    """Issue #15 item 9 in C: out-of-range cells read free; a foreign FORWARD was accepted."""
+    """The C header: a message with the wrong key or without a MAC is rejected; out-of-range cells read occupied."""
     exe = _compile(tmp_path, "decode", C_PROGRAM)
     golden = str(GOLDEN / "wire_v2_6x8_stop_mac.bin")
     ok = subprocess.run([str(exe), golden, KEY.hex()], capture_output=True, text=True)

@@ -2,7 +2,7 @@ import pytest
 
 from clearway.io import benchmarks
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def test_benchmark_rows_structure(monkeypatch):

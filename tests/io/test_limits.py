@@ -1,4 +1,4 @@
-"""Issue #15 items 11-12: input limits (header-checked decoding, config bounds), damaged files in folders."""
+"""Input limits (header-checked decoding, config bounds), damaged files in folders."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from clearway.errors import ConfigError, InputError, SourceError
 from clearway.eval.faults import write_png_of_size
 from clearway.io.sources import open_source
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def invoke(*args, env=None):
@@ -128,7 +128,7 @@ def test_binary_label_files_are_clear_errors(tmp_path):
         read_labels(bad)
 
 
-# --------------------------------------------------------------------------- item 12: folders
+# --------------------------------------------------------------------------- damaged files in folders
 
 
 def _folder(tmp_path, bad_first: bool, truncate_last: bool):

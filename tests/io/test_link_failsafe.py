@@ -1,4 +1,4 @@
-"""The controller link fails safe (issue #15 items 6-9, 13): STOP on every failing frame, from the
+"""The controller link fails safe: STOP on every failing frame, from the
 watchdog with fresh counters, on every exit path; failing outputs are disabled, never fatal."""
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import jsonschema
 import numpy as np
@@ -24,10 +23,10 @@ from clearway.io.outputs import JsonlSink, OutputsStage, UdpSink, record_schema
 from clearway.io.runner import Runner, run
 from clearway.pipeline import Pipeline
 from clearway.types import Action, Detections
-from io_standins import Failing, FakeSource, Sleepy, build_decide, build_grid
-from test_io_sources import write_avi
 
-TESTS = Path(__file__).parent
+from support.fake_stages import Failing, FakeSource, Sleepy, build_decide, build_grid
+from support.media import write_avi
+from support.paths import TESTS
 
 
 class Receiver:
@@ -69,7 +68,7 @@ def link_pipeline(cfg, rx, tmp_path, *perception):
 
 
 def test_failing_detector_sends_stop_on_every_failing_frame(tmp_path):
-    """Item 6: a detector raising from frame 3 on left the link silent (last datagram FORWARD)."""
+    """A detector raising from frame 3 on: every failing frame sends STOP (the link is not left at FORWARD)."""
     cfg = load_config(overrides={"source": {"target_width": None}})
     rx = Receiver()
     path = write_avi(tmp_path / "v.avi", 10)
@@ -107,7 +106,7 @@ def test_failing_detector_sends_stop_on_every_failing_frame(tmp_path):
 
 
 def test_final_stop_on_normal_end(tmp_path):
-    """Item 7: a clean end left the link at its last (FORWARD) state."""
+    """A clean end sends a final STOP (the link is not left at its last FORWARD)."""
     cfg = load_config(overrides={"source": {"target_width": None}})
     rx = Receiver()
     path = write_avi(tmp_path / "v.avi", 4)
@@ -118,7 +117,7 @@ def test_final_stop_on_normal_end(tmp_path):
 
 
 def test_final_stop_when_the_loop_raises(tmp_path):
-    """Item 7: an exception out of the loop (here from on_result) still sends the final STOP."""
+    """An exception out of the loop (here from on_result) still sends the final STOP."""
     cfg = load_config(overrides={"source": {"target_width": None}})
     rx = Receiver()
     pipe = link_pipeline(cfg, rx, tmp_path)
@@ -133,14 +132,14 @@ def test_final_stop_when_the_loop_raises(tmp_path):
 
 
 def test_final_stop_on_sigterm(tmp_path):
-    """Item 7: SIGTERM ends the run with a final STOP datagram."""
+    """SIGTERM ends the run with a final STOP datagram."""
     rx = Receiver()
     video = write_avi(tmp_path / "v.avi", 400)
     conf = tmp_path / "slow.toml"
-    from io_standins import standin_toml
+    from support.fake_stages import standin_toml
 
     conf.write_text(standin_toml(extra='\n[[pipeline.extra_stages]]\ngroup = "perception"\n'
-                                       'factory = "io_standins:build_sleepy"\noptions = { seconds = 0.02 }\n'))
+                                       'factory = "support.fake_stages:build_sleepy"\noptions = { seconds = 0.02 }\n'))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS.parent / "src"), str(TESTS)]))
     proc = subprocess.Popen([sys.executable, "-m", "clearway.cli.main", "run", str(video), "--config", str(conf),
                              "--udp", rx.target, "--no-progress"], env=env, stdout=subprocess.PIPE,
@@ -156,7 +155,7 @@ def test_final_stop_on_sigterm(tmp_path):
 
 
 def test_watchdog_repeats_carry_fresh_counters(tmp_path):
-    """Item 9: watchdog repeats reused the last frame counter (firmware cannot tell a repeat from a replay)."""
+    """Watchdog repeats carry fresh frame counters (with a reused one firmware cannot tell a repeat from a replay)."""
     cfg = load_config(overrides={"source": {"target_width": None}})
     rx = Receiver()
     path = write_avi(tmp_path / "v.avi", 4)
@@ -185,7 +184,7 @@ class FullDisk:
 
 
 def test_full_disk_during_a_stall_keeps_the_watchdog_sending_stop(tmp_path):
-    """Item 8: an OSError while logging killed the watchdog thread: no STOP during the outage."""
+    """An OSError while logging (full disk) leaves the watchdog thread alive: STOP goes on during the stall."""
     cfg = load_config(overrides={"source": {"target_width": None}})
     rx = Receiver()
     path = write_avi(tmp_path / "v.avi", 5)
@@ -211,7 +210,7 @@ def test_full_disk_during_a_stall_keeps_the_watchdog_sending_stop(tmp_path):
     assert len(stall_stops) >= 5  # repeated every 0.1 s through the 1 s stall
     assert summary.frames == 5  # the run went on without its log
     assert msgs[-1].final and msgs[-1].decision is Action.STOP
-    from test_io_run import video_info
+    from support.media import video_info
 
     assert video_info(tmp_path / "o.mp4")[0] == 5  # the MP4 was finalised and plays
 
@@ -242,7 +241,7 @@ def test_failing_output_is_recorded_and_disabled(tmp_path):
 
 
 def test_two_runs_cannot_write_the_same_outputs(tmp_path):
-    """Item 13: a second run on the same JSONL / video path is refused instead of interleaving."""
+    """A second run on the same JSONL / video path is refused instead of interleaving."""
     first = JsonlSink(tmp_path / "o.jsonl")
     try:
         with pytest.raises(OutputError, match="in use by another"):
@@ -263,7 +262,7 @@ def test_two_runs_cannot_write_the_same_outputs(tmp_path):
 
 
 def test_two_udp_senders_to_one_target_are_refused(tmp_path):
-    """Item 13: two UDP senders interleaved with overlapping counters."""
+    """A second UDP sender to the same target is refused (two would interleave overlapping counters)."""
     rx = Receiver()
     a = UdpSink(rx.target)
     try:
@@ -278,11 +277,11 @@ def test_second_cli_run_on_same_outputs_is_refused(tmp_path):
     video = write_avi(tmp_path / "v.avi", 200)
     out = tmp_path / "o.jsonl"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS.parent / "src"), str(TESTS)]))
-    from io_standins import standin_toml
+    from support.fake_stages import standin_toml
 
     conf = tmp_path / "slow.toml"
     conf.write_text(standin_toml(extra='\n[[pipeline.extra_stages]]\ngroup = "perception"\n'
-                                       'factory = "io_standins:build_sleepy"\noptions = { seconds = 0.02 }\n'))
+                                       'factory = "support.fake_stages:build_sleepy"\noptions = { seconds = 0.02 }\n'))
     cmd = [sys.executable, "-m", "clearway.cli.main", "run", str(video), "--config", str(conf), "--jsonl", str(out),
            "--no-progress"]
     first = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -6,7 +6,6 @@ import sys
 import time
 from pathlib import Path
 
-import cv2
 import jsonschema
 import numpy as np
 import pytest
@@ -18,12 +17,11 @@ from clearway.io.runner import Runner, run
 from clearway.io.sources import Source
 from clearway.pipeline import Pipeline
 from clearway.types import Action
-from io_standins import Failing, FakeSource, Sleepy, build_decide, build_grid, standin_toml
-from test_io_sources import FakeLive, write_avi
 
-from conftest import shared_path
+from support.fake_stages import Failing, FakeLive, FakeSource, Sleepy, build_decide, build_grid, standin_toml
+from support.media import video_info, write_avi
+from support.paths import TESTS, shared_path
 
-TESTS = Path(__file__).parent
 VIDEO = ("data", "video", "shakib75bd_test_video2.mp4")
 
 
@@ -37,15 +35,6 @@ def check_log(path):
     for r in recs:
         v.validate(r)
     return recs
-
-
-def video_info(path):
-    cap = cv2.VideoCapture(str(path))
-    assert cap.isOpened(), f"{path} does not play"
-    n = 0
-    while cap.read()[0]:
-        n += 1
-    return n, (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
 
 
 def cli(*args):
@@ -235,7 +224,7 @@ def test_sigterm_finalises_video_and_log(tmp_path):
     video = shared_path(*VIDEO)
     conf = tmp_path / "slow.toml"
     conf.write_text(standin_toml(extra='\n[[pipeline.extra_stages]]\ngroup = "perception"\n'
-                                       'factory = "io_standins:build_sleepy"\noptions = { seconds = 0.05 }\n'))
+                                       'factory = "support.fake_stages:build_sleepy"\noptions = { seconds = 0.05 }\n'))
     out_mp4, out_jsonl = tmp_path / "o.mp4", tmp_path / "o.jsonl"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS.parent / "src"), str(TESTS)]))
     proc = subprocess.Popen([sys.executable, "-m", "clearway.cli.main", "run", str(video), "--config", str(conf),

@@ -13,22 +13,9 @@ from clearway.config import SourceConfig
 from clearway.errors import SourceError
 from clearway.io.sources import Source, open_source, parse_spec, resize_to_width, split_side_by_side
 
-from conftest import shared_path
-
-
-def synthetic(i, w=160, h=120):
-    img = np.zeros((h, w, 3), np.uint8)
-    img[:, :, 0] = (i * 7) % 256
-    cv2.putText(img, str(i), (10, h // 2), cv2.FONT_HERSHEY_SIMPLEX, 1.2, (255, 255, 255), 2)
-    return img
-
-
-def write_avi(path, n, w=160, h=120):
-    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (w, h))
-    for i in range(n):
-        wr.write(synthetic(i, w, h))
-    wr.release()
-    return path
+from support.fake_stages import FakeLive
+from support.media import synthetic, write_avi
+from support.paths import shared_path
 
 
 def write_images(folder, n, w=160, h=120):
@@ -174,28 +161,6 @@ def test_parse_spec_kinds(tmp_path):
     assert parse_spec("rtsp://cam.local/s").live
     write_avi(tmp_path / "v.avi", 1)
     assert parse_spec(str(tmp_path / "v.avi")).kind == "video"
-
-
-class FakeLive:
-    """A camera-like reader: ``period`` s per frame; raises after ``fail_after`` frames; stalls once."""
-
-    def __init__(self, period=0.005, fail_after=None, stall_at=None, stall_s=0.0, counter=None):
-        self.period, self.fail_after, self.stall_at, self.stall_s = period, fail_after, stall_at, stall_s
-        self.n = 0
-        self.counter = counter if counter is not None else {"opens": 0}
-        self.counter["opens"] += 1
-
-    def read(self):
-        if self.fail_after is not None and self.n >= self.fail_after:
-            raise OSError("camera unplugged")
-        if self.stall_at is not None and self.n == self.stall_at:
-            time.sleep(self.stall_s)
-        time.sleep(self.period)
-        self.n += 1
-        return True, synthetic(self.n)
-
-    def release(self):
-        pass
 
 
 def test_live_latest_frame_drops_stale_frames():

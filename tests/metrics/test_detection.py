@@ -14,7 +14,7 @@ import pytest
 from clearway.metrics.detection import GroundTruth, coco_map, evaluate_folder, prf_at, yolo_labels
 from clearway.types import Detections
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def _gt():

@@ -16,7 +16,7 @@ from clearway.models import REGISTRY, fetch, model_facts, resolve_model, verify
 from clearway.models.labels import embedded_names, shipped_labels
 from clearway.models.registry import ENTRIES
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 @pytest.fixture
@@ -180,7 +180,7 @@ def test_cli_list_info_verify_fetch(cache, tmp_path, monkeypatch):
     assert out.exit_code == 2 and "unknown model 'nope'" in out.output
 
 
-# --------------------------------------------------------------------------- issue #15 item 14
+# --------------------------------------------------------------------------- download limits
 
 
 class _NoLength(http.server.BaseHTTPRequestHandler):
@@ -225,7 +225,7 @@ def _serve(handler):
 
 
 def test_unpinned_download_is_refused_without_opt_in(cache, tmp_path):
-    """Item 14: an entry without a pinned sha256 kept a download truncated without Content-Length."""
+    """An entry without a pinned sha256 refuses to keep a download truncated without Content-Length."""
     model = shared_path("models", "FastestDet.onnx").read_bytes()
     _NoLength.body = model[: len(model) // 3]
     server, url = _serve(_NoLength)
@@ -246,7 +246,7 @@ def test_unpinned_download_is_refused_without_opt_in(cache, tmp_path):
 
 
 def test_endless_download_stops_at_the_size_cap(cache, tmp_path):
-    """Item 14: an endless body had no size cap (a probe wrote 67 GB)."""
+    """An endless body stops at the size cap (without one, a probe wrote 67 GB)."""
     _Endless.sent = 0
     server, url = _serve(_Endless)
     try:

@@ -1,4 +1,4 @@
-"""Guidance you can trust (issue #16): stable decisions and speech, walker vocabulary, near-field
+"""Guidance you can trust: stable decisions and speech, walker vocabulary, near-field
 blocking from dense depth, no drop alarms on flat ground, and ``clearway eval guidance``."""
 
 from __future__ import annotations
@@ -454,16 +454,16 @@ def test_eval_guidance_cli_on_predictions(tmp_path):
 
 @pytest.fixture
 def shared_models(monkeypatch):
-    from conftest import shared_path
+    from support.paths import shared_path
 
     monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))
 
 
 def test_no_drop_alarm_on_flat_roads_with_monocular_depth(shared_models):
-    """Highway stills and KITTI frames with the desktop preset and FastDepth (the issue's ``--depth`` run)."""
+    """Highway stills and KITTI frames with the desktop preset and FastDepth (the ``--depth`` run)."""
     from clearway.eval.guidance import read_highway_stills, read_kitti_guidance, run_images
 
-    from conftest import shared_path
+    from support.paths import shared_path
 
     cfg = load_config(preset="desktop", overrides={"depth": {"enabled": True, "model": "clearway-fastdepth-224",
                                                              "normalise": "percentile"}})
@@ -483,7 +483,7 @@ def test_walk_glasses_guidance_meets_the_issue_targets(shared_models):
     per minute, <= 1 decision change per 2 s, no drop alarm on flat frames."""
     from clearway.eval.guidance import run_guidance
 
-    from conftest import shared_path
+    from support.paths import shared_path
 
     cfg = load_config(preset="glasses", overrides={"speech": {"backend": "none"}})
     r = run_guidance(shared_path("data", "guidance", "walk_labels.csv"), cfg,

@@ -13,7 +13,7 @@ import pytest
 
 from clearway.reasoning import ground_plane_check, metric_to_nearness, seed_ground_check
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def _pfm(path):

@@ -4,7 +4,7 @@ import pytest
 from clearway.errors import InputError, ModelError
 from clearway.runtime import TensorSpec, dequantize, open_session, quantize
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def test_quant_roundtrip_per_tensor_int8():

@@ -312,7 +312,7 @@ def test_pipeline_with_reasoning_and_speech_stages():
         "speech": {"enabled": True, "backend": "none"},
         "grid": {"enabled": False},  # no grid proposal: the engine's own center_unknown rule decides
         "health": {"enabled": False},  # blank synthetic frames: the frame-health check would say "camera blocked"
-        "pipeline": {"extra_stages": [{"group": "perception", "factory": "test_speech:build_fake_detector"}]},
+        "pipeline": {"extra_stages": [{"group": "perception", "factory": "support.fake_stages:build_centre_person"}]},
     })
     with Pipeline.from_config(cfg) as pipe:
         assert [s.name for s in pipe.groups["reasoning"]] == ["reasoning"]
@@ -326,24 +326,11 @@ def test_pipeline_with_reasoning_and_speech_stages():
     assert not any("speech" in r.extras for r in results)
 
 
-class _FakeDetector:
-    name = "fake_detector"
-
-    def __call__(self, result):
-        from clearway import Detections
-
-        result.detections = Detections([[28, 10, 36, 40]], [0.9], [0], {0: "person"})
-
-
-def build_fake_detector(config):
-    return _FakeDetector()
-
-
-# --------------------------------------------------------------------------- issue #15 item 15
+# --------------------------------------------------------------------------- a slow backend
 
 
 def test_drop_history_is_bounded_under_a_slow_backend():
-    """Item 15: with a slow backend the dropped list grew by ~1,700 entries a minute, without end."""
+    """With a slow backend the list of dropped utterances stays bounded (unbounded, it grew ~1,700 a minute)."""
     backend = SlowBackend(delay=0.5)
     w = SpeechWorker(backend)
     for i in range(3000):  # ~100 s of 30 fps frames, every one a new message
@@ -360,7 +347,7 @@ def _frame(i, action, message):
 
 
 def test_message_of_a_decision_that_moved_on_is_not_spoken():
-    """Item 15: "Path clear." was spoken after the decision had already changed to "Turn left"."""
+    """A queued "Path clear." is not spoken once the decision has changed to "Turn left"."""
     backend = SlowBackend(delay=0.3)
     stage = SpeechStage(VoicePolicy(repeat_delay_s=0.0, similarity_threshold=1.01), SpeechWorker(backend))
     stage(_frame(0, Action.FORWARD, "Path clear."))  # being synthesised for 0.3 s

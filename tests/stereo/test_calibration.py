@@ -9,9 +9,9 @@ from clearway.stereo.calibration import (
     load_calibration,
     rectified_calibration,
 )
-from stereo_synth import K_TRUE, T_TRUE, chessboard_pairs
 
-from conftest import shared_path
+from support.paths import shared_path
+from support.stereo_synth import K_TRUE, T_TRUE, chessboard_pairs
 
 
 def test_kitti_object_000107():

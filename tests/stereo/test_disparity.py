@@ -10,9 +10,9 @@ from clearway.stereo.calibration import StereoCalibration
 from clearway.stereo.colormap import colorize_disparity
 from clearway.stereo.disparity import has_ximgproc, sgbm_params
 from clearway.stereo.rectify import Rectifier, check_rectified, split_side_by_side
-from stereo_synth import shifted_pair, texture
 
-from conftest import shared_path
+from support.paths import shared_path
+from support.stereo_synth import shifted_pair, texture
 
 GEOM = (500.0, 0.1)  # focal px, baseline m
 

@@ -10,7 +10,7 @@ from clearway.stereo.obstacles import GroundLine
 from clearway.stereo.stage import build_disparity, build_distance
 from clearway.types import Disparity, Frame, FrameResult, WarningLevel
 
-from conftest import shared_path
+from support.paths import shared_path
 
 F, B, CY, H_CAM = 500.0, 0.1, 119.5, 1.0
 SHAPE = (240, 320)

@@ -1,4 +1,4 @@
-"""Issue #18: defaults against plain SGBM, range warnings, LR/WLS, learned backends, distance sigma."""
+"""Stereo quality: defaults against plain SGBM, range warnings, LR/WLS, learned backends, distance sigma."""
 
 import logging
 
@@ -14,9 +14,9 @@ from clearway.stereo.distance import box_disparity_spread, depth_sigma
 from clearway.stereo.learned import LearnedMatcher
 from clearway.stereo.stage import build_disparity
 from clearway.types import Disparity, Frame, FrameResult
-from stereo_synth import shifted_pair, texture
 
-from conftest import shared_path
+from support.paths import shared_path
+from support.stereo_synth import shifted_pair, texture
 
 GEOM = (500.0, 0.1)
 

@@ -1,4 +1,4 @@
-"""Issue #18 / #15.10: the calibration follows the frame size, and implausible calibrations are refused."""
+"""Stereo calibration: it follows the frame size, and implausible calibrations are refused."""
 
 import json
 
@@ -16,7 +16,7 @@ from clearway.stereo.distance import box_depth_median
 from clearway.stereo.stage import build_disparity
 from clearway.types import Frame, FrameResult
 
-from conftest import fixtures_root, shared_path
+from support.paths import REPO, fixtures_root, shared_path
 
 KITTI = ("data", "stereo", "kitti_object_000107")
 
@@ -155,11 +155,10 @@ def test_source_records_the_native_size(tmp_path):
 
 
 def test_environment_has_no_separate_contrib_extra():
-    from pathlib import Path
 
     import tomllib
 
-    pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
     assert "contrib" not in pyproject["project"]["optional-dependencies"]
     assert any(d.startswith("opencv-contrib-python-headless") for d in pyproject["project"]["dependencies"])
 

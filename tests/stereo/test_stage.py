@@ -8,9 +8,9 @@ from clearway.pipeline import FunctionStage, Pipeline
 from clearway.stereo.obstacles import fit_ground, ground_from_geometry, height_above_ground, obstacle_map
 from clearway.stereo.stage import build_collision, build_disparity, build_distance
 from clearway.types import Action, Detections, Disparity, Frame, WarningLevel
-from stereo_synth import shifted_pair
 
-from conftest import shared_path
+from support.paths import shared_path
+from support.stereo_synth import shifted_pair
 
 F, B, CY, H_CAM = 500.0, 0.1, 119.5, 1.0
 

@@ -28,7 +28,7 @@ CHROMIUM_ARGS = [
     "--allow-loopback-in-peer-connection", "--disable-features=WebRtcHideLocalIpsWithMdns",
 ]
 
-# Counter strip geometry, as fractions of a 640x360 frame (tests/test_web_browser.py draws it).
+# Counter strip geometry, as fractions of a 640x360 frame (tests/e2e/test_web_browser.py draws it).
 STRIP = {"x0": 100 / 640, "bw": 20 / 640, "yc": 40 / 360, "bits": 10}
 
 COUNTER_JS = """

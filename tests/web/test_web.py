@@ -258,7 +258,7 @@ def test_web_command_leaves_no_child_after_sigterm(tmp_path):
     # stands in for `python -m streamlit run ...`: records its PID and ignores nothing, like Streamlit's server
     (fake / "__main__.py").write_text(f"import os, time\nopen({str(pidfile)!r}, 'w').write(str(os.getpid()))\n"
                                       "time.sleep(120)\n")
-    from conftest import REPO
+    from support.paths import REPO
 
     env = {**os.environ, "PYTHONPATH": f"{fake.parent}{os.pathsep}{REPO / 'src'}"}
     cli = subprocess.Popen([sys.executable, "-m", "clearway.cli.main", "web", "--port", "8599"], env=env,
@@ -301,7 +301,7 @@ def test_run_child_returns_the_child_status():
 def _walk_frames(n: int, start: int) -> list[np.ndarray]:
     import cv2
 
-    from conftest import shared_path
+    from support.paths import shared_path
 
     cap = cv2.VideoCapture(str(shared_path("data", "video", "shakib75bd_test_video2.mp4")))
     cap.set(cv2.CAP_PROP_POS_FRAMES, start)
@@ -590,7 +590,7 @@ def _app_test():
     pytest.importorskip("streamlit")
     from streamlit.testing.v1 import AppTest
 
-    from conftest import REPO
+    from support.paths import REPO
 
     at = AppTest.from_file(str(REPO / "src" / "clearway" / "web" / "app.py"), default_timeout=120)
     at.session_state["mode"] = "Upload"  # live mode needs a browser (streamlit-webrtc); upload does not
