@@ -422,7 +422,7 @@ class Oracle:
 
 
 class ScaledDepth:
-    """A depth model: GT x 1.1 where GT exists (10 m elsewhere), pair by pair in reading order."""
+    """A depth model: GT x 1.1 where GT exists (10 m elsewhere), image by image in reading order."""
 
     name = "scaled-gt"
 
