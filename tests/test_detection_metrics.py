@@ -11,7 +11,9 @@ import sys
 import numpy as np
 import pytest
 
-from clearway.metrics.detection import GroundTruth, coco_map, evaluate_folder, prf_at, yolo_labels
+from clearway.eval.labels import read_yolo_labels
+from clearway.eval.runners import eval_detection
+from clearway.metrics.detection import GroundTruth, coco_map, prf_at
 from clearway.types import Detections
 
 from conftest import shared_path
@@ -51,9 +53,9 @@ def test_hand_computed_precision_recall_f1():
 def test_yolo_labels_to_pixels(tmp_path):
     p = tmp_path / "l.txt"
     p.write_text("3 0.5 0.25 0.2 0.1\n")
-    g = yolo_labels(str(p), 200, 100)
-    np.testing.assert_allclose(g.xyxy, [[80, 20, 120, 30]])
-    assert g.class_id.tolist() == [3]
+    xyxy, class_id = read_yolo_labels(p, 200, 100)
+    np.testing.assert_allclose(xyxy, [[80, 20, 120, 30]])
+    assert class_id.tolist() == [3]
 
 
 ULTRA_SNIPPET = """
@@ -98,6 +100,6 @@ def test_map_parity_with_ultralytics_val(tmp_path):
     ultra = json.loads(line[0][6:])
     # ultralytics val settings: conf 0.001, iou 0.7, max_det 300, multi-label NMS
     det = load_detector(model, conf=0.001, iou=0.7, max_det=300, multi_label=True)
-    ours = evaluate_folder(det, str(src))
+    ours = eval_detection(src, det, progress=False, fmt="yolo").metrics
     assert abs(ours["map50"] - ultra["map50"]) < 0.01, (ours, ultra)
     assert abs(ours["map50_95"] - ultra["map50_95"]) < 0.01, (ours, ultra)

@@ -4,7 +4,8 @@
 all areas, maxDets 100). ``prf_at(...)`` -> precision, recall and F1 at one confidence
 threshold and IoU 0.5 (greedy one-to-one matching per class, highest confidence first).
 Boxes are pixel ``x1, y1, x2, y2`` in the image's own pixels; class ids are any consistent
-integers (the detector's ids, which the ground truth must use too).
+integers (the detector's ids, which the ground truth must use too). Label files are read by
+``clearway.eval.labels`` and a labelled folder is scored by ``clearway.eval.runners.eval_detection``.
 """
 
 from __future__ import annotations
@@ -27,17 +28,6 @@ class GroundTruth:
     width: int
     height: int
     iscrowd: np.ndarray | None = None
-
-
-def yolo_labels(path: str, width: int, height: int) -> GroundTruth:
-    """Read a YOLO label file (``class cx cy w h`` normalised) into pixel ground truth."""
-    try:
-        rows = np.loadtxt(path, ndmin=2) if open(path).read().strip() else np.zeros((0, 5))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read YOLO labels {path}: {exc}") from None
-    c, b = rows[:, 0].astype(np.int64), rows[:, 1:5] * [width, height, width, height]
-    xyxy = np.concatenate([b[:, :2] - b[:, 2:] / 2, b[:, :2] + b[:, 2:] / 2], 1)
-    return GroundTruth(xyxy.astype(np.float32), c, width, height)
 
 
 def _coco_dicts(gts: Mapping[str, GroundTruth], preds: Mapping[str, Detections], categories: Sequence[int]):
@@ -114,28 +104,3 @@ def prf_at(gts: Mapping[str, GroundTruth], preds: Mapping[str, Detections], conf
     r = tp / (tp + fn) if tp + fn else 0.0
     f1 = 2 * p * r / (p + r) if p + r else 0.0
     return {"precision": p, "recall": r, "f1": f1, "tp": tp, "fp": fp, "fn": fn, "conf": conf}
-
-
-def evaluate_folder(detector, folder: str, limit: int | None = None) -> dict[str, float]:
-    """Run ``detector`` over ``folder/images/*.jpg`` scored against ``folder/labels/*.txt``
-    (YOLO format, class ids = the detector's ids); returns mAP, precision, recall, F1."""
-    from pathlib import Path
-
-    import cv2
-
-    root = Path(folder)
-    images = sorted((root / "images").glob("*.jpg"))[:limit]
-    if not images:
-        raise InputError(f"no images in {root / 'images'}")
-    gts, preds = {}, {}
-    for p in images:
-        img = cv2.imread(str(p))
-        if img is None:
-            raise InputError(f"cannot read image {p}")
-        h, w = img.shape[:2]
-        gts[p.stem] = yolo_labels(str(root / "labels" / f"{p.stem}.txt"), w, h)
-        preds[p.stem] = detector.detect(img)
-    out = coco_map(gts, preds)
-    out.update(prf_at(gts, preds, conf=0.25))
-    out["images"] = len(images)
-    return out
