@@ -31,6 +31,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import InputError, SourceError
+from ..io.decode import IMAGE_SUFFIXES
 from ..timing import Stats
 from ..types import Frame
 
@@ -39,7 +40,6 @@ DEFAULT_WARMUP = 20
 QUICK_FRAMES = 20
 QUICK_WARMUP = 3
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".webm")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm")
 
 
 # --------------------------------------------------------------------------- frames

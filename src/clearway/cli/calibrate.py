@@ -8,14 +8,13 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, SourceError
+from ..io.decode import IMAGE_SUFFIXES
 from .common import handle_errors
-
-_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def _images(spec: str) -> list[Path]:
     p = Path(spec)
-    files = sorted(f for f in p.iterdir() if f.suffix.lower() in _EXTS) if p.is_dir() else \
+    files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES) if p.is_dir() else \
         sorted(Path(f) for f in glob.glob(spec))
     if not files:
         raise SourceError(f"no images found for '{spec}' (a folder or a glob like 'left/*.png')")

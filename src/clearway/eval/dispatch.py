@@ -11,11 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..io.decode import IMAGE_SUFFIXES
 from . import runners
 from .runners import EvalResult
 
 KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene", "distance", "ttc", "guidance")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 
 
 def label_frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]:

@@ -28,9 +28,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..io.decode import IMAGE_SUFFIXES
 from ..metrics.navigation import DIRECTIONS
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm")
 
 
 def read_text(path: Path, what: str = "label file") -> str:

@@ -19,6 +19,9 @@ import numpy as np
 from ..errors import SourceError
 
 DEFAULT_MAX_PIXELS = 40_000_000
+#: Image files every folder reader accepts (``clearway run``, eval, datasets, bench, calibrate):
+#: what OpenCV decodes and :func:`header_size` sizes. Lower-case; compare with ``path.suffix.lower()``.
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 
 
 def _jpeg_size(data: bytes) -> tuple[int, int] | None:

@@ -41,9 +41,8 @@ import numpy as np
 
 from ..errors import SourceError
 from ..types import Frame
-from .decode import DEFAULT_MAX_PIXELS, check_pixels, decode_image
+from .decode import DEFAULT_MAX_PIXELS, IMAGE_SUFFIXES, check_pixels, decode_image
 
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp")
 _DEFAULT_PORTS = {"rtsp": 554, "rtsps": 322, "rtmp": 1935, "http": 80, "https": 443}
 
@@ -198,7 +197,7 @@ def parse_spec(spec: str | int | os.PathLike[str]) -> SourceSpec:
     elif len(parsed.scheme) > 1 and "://" in text:
         raise SourceError(f"unsupported URL scheme '{parsed.scheme}' in {text}; use one of {', '.join(STREAM_SCHEMES)}")
     if any(ch in text for ch in "*?["):
-        paths = sorted(Path(p) for p in _glob.glob(text) if p.lower().endswith(IMAGE_EXTENSIONS))
+        paths = sorted(Path(p) for p in _glob.glob(text) if p.lower().endswith(IMAGE_SUFFIXES))
         if not paths:
             raise SourceError(f"no images match {text}")
         return SourceSpec("images", paths, text)
@@ -206,11 +205,11 @@ def parse_spec(spec: str | int | os.PathLike[str]) -> SourceSpec:
     if not path.exists():
         raise SourceError(f"source not found: {path}")
     if path.is_dir():
-        paths = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS)
+        paths = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not paths:
-            raise SourceError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) in folder {path}")
+            raise SourceError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in folder {path}")
         return SourceSpec("images", paths, str(path))
-    if path.suffix.lower() in IMAGE_EXTENSIONS:
+    if path.suffix.lower() in IMAGE_SUFFIXES:
         return SourceSpec("images", [path], str(path))
     return SourceSpec("video", path, str(path))
 
