@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import require
+from ..serialise import markdown_table
 from ..timing import Stats
 from .inputs import BatchInput
 from .scheduler import BatchOptions, WorkerSpec, run_batch
@@ -77,10 +78,8 @@ def bench_batch(items: list[BatchInput], config: Any, *, workers: tuple[int, ...
 
 def to_markdown(rows: list[BatchBenchRow], ray_start_s: float, inputs: int) -> str:
     """The rows as a Markdown table (wall time per batch of ``inputs`` inputs)."""
-    lines = [f"{inputs} inputs per batch; local Ray start-up {ray_start_s:.1f} s (not in the rows).", "",
-             "| configuration | wall per batch, median (min-max) | frames | throughput | wall vs serial |",
-             "|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r.name} | {r.wall.median / 1e3:.1f} s ({r.wall.min / 1e3:.1f}-{r.wall.max / 1e3:.1f}, "
-                     f"n={r.wall.n}) | {r.frames} | {r.fps:.1f} frames/s | {r.ratio:.2f}x |")
-    return "\n".join(lines)
+    table = markdown_table(
+        ["configuration", "wall per batch, median (min-max)", "frames", "throughput", "wall vs serial"],
+        [[r.name, f"{r.wall.median / 1e3:.1f} s ({r.wall.min / 1e3:.1f}-{r.wall.max / 1e3:.1f}, n={r.wall.n})",
+          r.frames, f"{r.fps:.1f} frames/s", f"{r.ratio:.2f}x"] for r in rows])
+    return f"{inputs} inputs per batch; local Ray start-up {ray_start_s:.1f} s (not in the rows).\n\n{table}"

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..serialise import markdown_table
+
 TIMING_KEYS = frozenset({"seconds", "time_s", "wall_s", "fps", "stage_ms", "fail_safe_events", "source"})
 
 
@@ -53,14 +55,12 @@ def _decisions(summary: dict[str, Any]) -> str:
 
 def run_table(outcomes: list[ItemOutcome]) -> str:
     """Markdown table: input, status, attempts, frames, failed frames, fail-safe events, decisions, FPS, error."""
-    lines = ["| input | status | attempts | frames | failed frames | fail-safe events | decisions | FPS | error |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for o in outcomes:
-        s = o.summary
-        lines.append(f"| {o.name} | {o.status} | {o.attempts} | {s.get('frames', '–')} | {s.get('failed', '–')} | "
-                     f"{s.get('fail_safe_events', '–')} | {_decisions(s)} | {s.get('fps', '–')} | "
-                     f"{(o.error or '').replace('|', '/')[:160]} |")
-    return "\n".join(lines)
+    return markdown_table(
+        ["input", "status", "attempts", "frames", "failed frames", "fail-safe events", "decisions", "FPS", "error"],
+        [[o.name, o.status, o.attempts, o.summary.get("frames", "–"), o.summary.get("failed", "–"),
+          o.summary.get("fail_safe_events", "–"), _decisions(o.summary), o.summary.get("fps", "–"),
+          (o.error or "")[:160]]
+         for o in outcomes])
 
 
 def _totals(outcomes: list[ItemOutcome]) -> str:

@@ -32,6 +32,7 @@ import numpy as np
 from ..config import Config
 from ..errors import InputError, SourceError
 from ..io.decode import IMAGE_SUFFIXES
+from ..serialise import markdown_table
 from ..timing import Stats
 from ..types import Frame
 
@@ -445,12 +446,6 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(out)
 
 
-def _md(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c).strip() for c in row) + " |" for row in rows]
-    return "\n".join(out)
-
-
 def _notes(results: Sequence[BenchResult]) -> list[str]:
     out = []
     for r in results:
@@ -482,15 +477,15 @@ def to_markdown(results: Sequence[BenchResult], machine: dict[str, Any] | None =
     machine = machine or machine_description()
     parts = ["# clearway bench", "",
              "Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()), "",
-             _md(SUMMARY_HEADER, summary_rows(results)), ""]
+             markdown_table(SUMMARY_HEADER, summary_rows(results)), ""]
     for r in results:
-        parts += [f"## {r.label}: per-stage timings (ms)", "", _md(STAGE_HEADER, stage_rows(r, order)), ""]
+        parts += [f"## {r.label}: per-stage timings (ms)", "", markdown_table(STAGE_HEADER, stage_rows(r, order)), ""]
     if len(results) > 1:
         parts += ["## Stage medians side by side (ms; ratio = first / this)", "",
-                  _md(["stage", *[r.label for r in results]], stage_comparison_rows(results, order)), ""]
+                  markdown_table(["stage", *[r.label for r in results]], stage_comparison_rows(results, order)), ""]
     mrows = model_rows(results)
     if mrows:
-        parts += ["## Models", "", _md(MODEL_HEADER, mrows), ""]
+        parts += ["## Models", "", markdown_table(MODEL_HEADER, mrows), ""]
     parts += [f"- {n}" for n in _notes(results)]
     return "\n".join(parts) + "\n"
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import shutil
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import Any
 
 import click
 
+from ..serialise import jsonable
 from .common import config_options, handle_errors, load_cli_config
 
 DEFAULT_RANGE_M = 4.0
@@ -97,7 +97,7 @@ def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: An
     files = {"scene": scene_folder, "video": out / "demo.mp4", "log": out / "demo.jsonl",
              "speech": out / "guidance.wav", "summary": out / "summary.json", "report": out / "summary.md"}
     summary["files"] = {k: str(v) for k, v in files.items() if k in ("scene", "summary", "report") or v.exists()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=_json_default), encoding="utf-8")
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=1, allow_nan=False), encoding="utf-8")
     table = format_summary(summary)
     (out / "summary.md").write_text(f"# clearway demo: {scene.name}, seed {seed}\n\n{table}\n", encoding="utf-8")
     summary["seconds"]["total"] = round(time.perf_counter() - t_start, 2)
@@ -114,12 +114,6 @@ def run_demo(out: Path, seconds: float, seed: int, model: str | None, config: An
         elif key == "speech":
             echo(f"  {key:8s} (none: {'no speech backend' if not speech else 'nothing was spoken'})")
     return summary
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    return str(x)
 
 
 @click.command(name="demo")

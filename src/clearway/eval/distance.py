@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..serialise import markdown_table, number_cell
 from .runners import EvalResult, _progress
 
 RANGES_M = ((0.0, 10.0), (10.0, 20.0), (20.0, 30.0), (30.0, 50.0))
@@ -225,11 +226,7 @@ def _num(v: Any) -> float | None:
 def section(result: EvalResult) -> str:
     """Markdown tables of a distance evaluation."""
 
-    def f(v: Any, pct: bool = False) -> str:
-        if v is None or (isinstance(v, float) and math.isnan(v)):
-            return "-"
-        return f"{100 * v:.1f} %" if pct else f"{v:.2f}"
-
+    f = number_cell
     m = result.metrics
     lines = [f"## distance: `{result.data}`", "",
              f"{m['matched']} of {m['objects']} labelled objects scored (boxes: {m['boxes']}); "
@@ -242,18 +239,17 @@ def section(result: EvalResult) -> str:
                 body.append([est, f"{r['range_m'][0]:g}-{r['range_m'][1]:g}", r["n"], r["unknown"], f(r["mae"]),
                              f(r["median_ae"]), f(r["median_rel"], True), f(r["bias"])])
         if body:
-            lines += [f"**{group}**", "", "| estimate | range (m) | n | unknown | MAE (m) | median abs. (m) | "
-                      "median rel. | median bias (m) |", "|---|---|---|---|---|---|---|---|"]
-            lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in body]
-            lines.append("")
+            header = ["estimate", "range (m)", "n", "unknown", "MAE (m)", "median abs. (m)", "median rel.",
+                      "median bias (m)"]
+            lines += [f"**{group}**", "", markdown_table(header, body), ""]
     lines.append(f"Targets (cars + pedestrians, geometry alone): median relative error 5-50 m "
                  f"{f(m['target']['median_rel_5_50'], True)} (<= 10 %), MAE 20-30 m "
                  f"{f(m['target']['mae_20_30'])} m (<= 1.5 m).")
-    lines += ["", "| frame | type | near face (m) | label z (m) | geometry (m) | sigma | method | depth model (m) "
-              "| combined (m) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in result.items:
-        lines.append(f"| {r['frame']} | {r['type']} | {f(r['near_m'])} | {f(r['label_z_m'])} | {f(r['geometry_m'])} | "
-                     f"{f(r['sigma_m'])} | {r['method'] or '-'} | {f(r['depth_m'])} | {f(r['combined_m'])} |")
+    lines += ["", markdown_table(["frame", "type", "near face (m)", "label z (m)", "geometry (m)", "sigma", "method",
+                                  "depth model (m)", "combined (m)"],
+                                 [[r["frame"], r["type"], f(r["near_m"]), f(r["label_z_m"]), f(r["geometry_m"]),
+                                   f(r["sigma_m"]), r["method"] or "-", f(r["depth_m"]), f(r["combined_m"])]
+                                  for r in result.items])]
     if result.notes:
         lines += ["", *[f"- {n}" for n in result.notes]]
     return "\n".join(lines) + "\n"

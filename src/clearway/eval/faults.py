@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from ..serialise import markdown_table
+
 WALK = "video/shakib75bd_test_video2.mp4"
 KITTI = "stereo/kitti_object_000107"
 COCO = "detection/coco128_train2017_subset/images"
@@ -556,11 +558,8 @@ def run_faults(data: str | Path, models: str | Path | None = None, *, frames: in
 
 def table(rows: list[ProbeResult]) -> str:
     """The Markdown table: item, fault, expected, observed, verdict."""
-    out = ["| # | fault | expected | observed | verdict |", "|---|---|---|---|---|"]
-    for r in rows:
-        cells = [r.item, r.fault, r.expected, r.observed, r.verdict]
-        out.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
-    return "\n".join(out)
+    return markdown_table(["#", "fault", "expected", "observed", "verdict"],
+                          [[r.item, r.fault, r.expected, r.observed, r.verdict] for r in rows])
 
 
 # --------------------------------------------------------------------------- injected stages

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import OutputError, require
+from ..serialise import markdown_table as _md
 from .runners import EvalResult
 
 
@@ -193,12 +194,6 @@ def _fmt(v: Any, pct: bool = False) -> str:
     if isinstance(v, float):
         return f"{100 * v:.2f} %" if pct else f"{v:.4g}"
     return str(v)
-
-
-def _md(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(out)
 
 
 def section(result: EvalResult) -> str:

@@ -26,6 +26,7 @@ import numpy as np
 from ..errors import InputError
 from ..metrics import grid as grid_metrics
 from ..metrics import navigation as nav_metrics
+from ..serialise import jsonable
 from ..types import FrameResult
 from . import labels as L
 
@@ -46,21 +47,8 @@ class EvalResult:
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "data": self.data, "metrics": _clean(self.metrics), "items": _clean(self.items),
+        return {"kind": self.kind, "data": self.data, "metrics": jsonable(self.metrics), "items": jsonable(self.items),
                 "notes": self.notes}
-
-
-def _clean(x: Any) -> Any:
-    """NaN -> None, numpy scalars -> Python, recursively (for JSON)."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    return x
 
 
 def _progress(it: Iterable[Any], desc: str, total: int | None = None, enabled: bool = True) -> Iterable[Any]:

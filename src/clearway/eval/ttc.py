@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..serialise import markdown_table, number_cell
 from .runners import EvalResult, _progress
 
 TTC_TOLERANCE = 0.15
@@ -118,19 +119,14 @@ def eval_ttc(progress: bool = True, names: list[str] | None = None) -> EvalResul
 
 
 def section(result: EvalResult) -> str:
-    def f(v: Any, pct: bool = False) -> str:
-        if v is None or (isinstance(v, float) and math.isnan(v)):
-            return "-"
-        return f"{100 * v:.1f} %" if pct else f"{v:.2f}"
-
+    f = number_cell
     m = result.metrics
     lines = ["## ttc: synthetic approaches", "",
              f"{m['correct']} of {m['scenarios']} scenarios warn exactly when they should.", "",
-             "| scenario | expect warning | warned | frames scored | median rel. error | p90 rel. error | "
-             "within 15 % | GT TTC at first warning (s) |", "|---|---|---|---|---|---|---|---|"]
-    for r in result.items:
-        lines.append(f"| {r['scenario']} | {r['expect_warning']} | {r['warned']} | {r['scored']} | "
-                     f"{f(r['median_rel'], True)} | {f(r['p90_rel'], True)} | {f(r['within_15'], True)} | "
-                     f"{f(r['first_warning_gt_ttc_s'])} |")
+             markdown_table(["scenario", "expect warning", "warned", "frames scored", "median rel. error",
+                             "p90 rel. error", "within 15 %", "GT TTC at first warning (s)"],
+                            [[r["scenario"], r["expect_warning"], r["warned"], r["scored"], f(r["median_rel"], True),
+                              f(r["p90_rel"], True), f(r["within_15"], True), f(r["first_warning_gt_ttc_s"])]
+                             for r in result.items])]
     lines += ["", *[f"- {n}" for n in result.notes]]
     return "\n".join(lines) + "\n"

@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import OutputError, require
+from ..serialise import json_default, jsonable
 from ..types import SCHEMA_VERSION, Action, Decision, FrameResult, ObstacleGrid, StageError
 
 
@@ -128,31 +129,6 @@ def has_display() -> bool:
     return True
 
 
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
-
-
-def _clean(obj: Any) -> Any:
-    """A strictly JSON-valid copy: non-finite floats -> None, unknown objects -> str."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.ndarray, np.generic, Path)):
-        return _clean(_json_default(obj))
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if obj is None or isinstance(obj, (str, int, bool)):
-        return obj
-    return str(obj)
-
-
 # --------------------------------------------------------------------------- sinks
 
 
@@ -170,9 +146,9 @@ class JsonlSink:
         if self._fh is None:
             raise OutputError(f"JSONL output {self.path} is closed")
         try:
-            line = json.dumps(record, default=_json_default, allow_nan=False, separators=(",", ":"))
+            line = json.dumps(record, default=json_default, allow_nan=False, separators=(",", ":"))
         except (ValueError, TypeError):  # a stage put NaN or an odd object into extras: keep the record
-            line = json.dumps(_clean(record), allow_nan=False, separators=(",", ":"))
+            line = json.dumps(jsonable(record), allow_nan=False, separators=(",", ":"))
         self._fh.write(line + "\n")
         self._fh.flush()
 

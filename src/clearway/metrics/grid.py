@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..serialise import jsonable
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class BinaryScores:
 
     def to_dict(self) -> dict[str, float | int | None]:
         d = {**asdict(self), "f1": self.f1}
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+        return jsonable(d)
 
 
 def _stack(grids: Sequence[np.ndarray], what: str) -> np.ndarray:

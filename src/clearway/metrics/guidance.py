@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..serialise import jsonable
 from ..types import Action
 from .navigation import SAFE_ACTIONS, Confusion, false_safe_rate, false_unsafe_rate
 
@@ -144,7 +145,7 @@ class GuidanceScores:
 
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+        return jsonable(d)
 
 
 def guidance_scores(label_unsafe: Sequence[bool | None], label_sides: Sequence[str | None],

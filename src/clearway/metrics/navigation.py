@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..serialise import jsonable
 from ..types import Action
 
 DIRECTIONS = ("forward", "turn_left", "turn_right", "stop")
@@ -109,7 +110,7 @@ class NavigationScores:
 
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+        return jsonable(d)
 
 
 def direction_accuracy(predicted: Sequence[str], expected: Sequence[str]) -> float:
