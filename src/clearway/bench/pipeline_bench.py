@@ -31,7 +31,6 @@ import numpy as np
 
 from ..config import Config
 from ..errors import InputError, SourceError
-from ..io.decode import IMAGE_SUFFIXES
 from ..serialise import markdown_table
 from ..timing import Stats
 from ..types import Frame
@@ -40,28 +39,15 @@ DEFAULT_FRAMES = 400
 DEFAULT_WARMUP = 20
 QUICK_FRAMES = 20
 QUICK_WARMUP = 3
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".webm")
 
 
 # --------------------------------------------------------------------------- frames
 
 
-def _resize(image: np.ndarray, target_width: int | None) -> np.ndarray:
-    import cv2
-
-    if target_width is None or image.shape[1] == target_width:
-        return image
-    h = max(2, round(image.shape[0] * target_width / image.shape[1]))
-    return cv2.resize(image, (target_width, h), interpolation=cv2.INTER_CUBIC)
-
-
 def _prepare(image: np.ndarray, config: Config) -> np.ndarray:
-    import cv2
+    from ..io.sources import prepare_image
 
-    image = _resize(image, config.source.target_width)
-    if config.source.grayscale and image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    return image
+    return prepare_image(image, config.source.target_width, config.source.grayscale)
 
 
 def _needs_stereo(config: Config) -> bool:
@@ -98,61 +84,39 @@ def generated_frames(config: Config, count: int = 30, size: tuple[int, int] = (6
     return frames
 
 
-def _image_files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-
-
 def source_frames(path: str | Path, config: Config, limit: int = 120) -> list[Frame]:
-    """Decode up to ``limit`` frames of a video, an image, or a folder of images (resized per
-    ``config.source``). Stereo configs need a folder with ``image_2/`` + ``image_3/`` or
-    ``left/`` + ``right/`` sub-folders, or ``source.stereo_layout = "side_by_side"``."""
-    import cv2
+    """Decode up to ``limit`` frames of a video, an image, or a folder of images through
+    ``clearway.io.open_source`` (``config.source``: resize, skip, grey, size limit, damage reported).
+    Stereo configs need a folder with ``image_2/`` + ``image_3/`` or ``left/`` + ``right/``
+    sub-folders, or ``source.stereo_layout = "side_by_side"``."""
+    from itertools import islice
+
+    from ..io.sources import open_source
 
     path = Path(path)
     if not path.exists():
         raise SourceError(f"bench source not found: {path}")
-    side_by_side = config.source.stereo_layout == "side_by_side"
-    pairs: list[tuple[np.ndarray, np.ndarray | None]] = []
-
-    def add(img: np.ndarray | None, right: np.ndarray | None = None, name: str = "") -> None:
-        if img is None:
-            raise SourceError(f"cannot decode {name or path}")
-        if side_by_side:
-            half = img.shape[1] // 2
-            img, right = img[:, :half], img[:, half:2 * half]
-        pairs.append((_prepare(img, config), None if right is None else _prepare(right, config)))
-
+    spec, right = path, None
     if path.is_dir():
         sub = next(((path / a, path / b) for a, b in (("image_2", "image_3"), ("left", "right"))
                     if (path / a).is_dir() and (path / b).is_dir()), None)
         if sub is not None:
-            for lp in _image_files(sub[0])[:limit]:
-                rp = sub[1] / lp.name
-                add(cv2.imread(str(lp)), cv2.imread(str(rp)) if rp.is_file() else None, str(lp))
-        else:
-            if _needs_stereo(config) and not side_by_side:
-                raise SourceError(f"{path}: a stereo config needs image_2/+image_3/ or left/+right/ sub-folders")
-            for p in _image_files(path)[:limit]:
-                add(cv2.imread(str(p)), name=str(p))
-    elif path.suffix.lower() in VIDEO_SUFFIXES:
-        cap = cv2.VideoCapture(str(path))
-        if not cap.isOpened():
-            raise SourceError(f"cannot open video {path}")
-        try:
-            while len(pairs) < limit:
-                ok, img = cap.read()
-                if not ok:
-                    break
-                add(img)
-        finally:
-            cap.release()
-    else:
-        add(cv2.imread(str(path)), name=str(path))
-    if not pairs:
+            spec, right = sub
+        elif _needs_stereo(config) and config.source.stereo_layout != "side_by_side":
+            raise SourceError(f"{path}: a stereo config needs image_2/+image_3/ or left/+right/ sub-folders")
+    source_cfg = config.source
+    if right is None and source_cfg.stereo_layout == "pair":
+        source_cfg = source_cfg.model_copy(update={"stereo_layout": "none"})  # refused below as "no right image"
+    try:
+        with open_source(spec, source_cfg, right=None if right is None else str(right)) as source:
+            frames = list(islice(source.frames(), limit))
+    except SourceError as exc:
+        raise SourceError(f"{path}: no frames could be read ({exc})") from None
+    if not frames:
         raise SourceError(f"{path}: no frames could be read")
-    if _needs_stereo(config) and any(r is None for _, r in pairs):
+    if _needs_stereo(config) and any(f.right is None for f in frames):
         raise SourceError(f"{path}: the config is stereo but some frames have no right image")
-    return [Frame(left, index=i, timestamp=i / 30.0, right=r, source=str(path)) for i, (left, r) in enumerate(pairs)]
+    return frames
 
 
 # --------------------------------------------------------------------------- model facts

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..io.decode import IMAGE_SUFFIXES
 from . import runners
 from .runners import EvalResult
 
@@ -19,43 +18,21 @@ KINDS = ("grid", "navigation", "depth", "detection", "stereo", "scene", "distanc
 
 
 def label_frames(labels: list[Any], source: str | None, config: Any) -> Iterator[Any]:
-    """Frames for grid/navigation runs: a video/folder (``source``, index = position) or the labels' images."""
-    from ..bench.pipeline_bench import _prepare
+    """Frames for grid/navigation runs: a video/folder (``source``, read by ``clearway.io.open_source`` with
+    every frame kept: index = position) or the labels' images."""
+    from ..io.sources import open_source, prepare_image
     from ..types import Frame
 
     if source is not None:
-        import cv2
-
-        path = Path(source)
-        if path.is_dir():
-            files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-            for i, p in enumerate(files):
-                img = cv2.imread(str(p))
-                if img is None:
-                    raise InputError(f"cannot decode {p}")
-                yield Frame(_prepare(img, config), index=i, timestamp=i / 30.0, source=str(p))
-            return
-        cap = cv2.VideoCapture(str(path))
-        if not cap.isOpened():
-            raise InputError(f"cannot open video {path}")
-        fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
-        i = 0
-        try:
-            while True:
-                ok, img = cap.read()
-                if not ok:
-                    break
-                yield Frame(_prepare(img, config), index=i, timestamp=i / fps, source=str(path))
-                i += 1
-        finally:
-            cap.release()
+        with open_source(source, config.source.model_copy(update={"skip": 1})) as src:
+            yield from src.frames()
         return
     from .labels import read_image
 
     check_frames_input(labels, source)
     for lab in labels:
-        yield Frame(_prepare(read_image(lab.image), config), index=lab.frame, timestamp=lab.frame / 30.0,
-                    source=str(lab.image))
+        image = prepare_image(read_image(lab.image), config.source.target_width, config.source.grayscale)
+        yield Frame(image, index=lab.frame, timestamp=lab.frame / 30.0, source=str(lab.image))
 
 
 def check_frames_input(labels: list[Any], source: str | None) -> None:

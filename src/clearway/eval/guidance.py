@@ -356,35 +356,18 @@ def detect_set(data: str | Path) -> str:
 
 
 def _prepare(img: np.ndarray, config: Any) -> np.ndarray:
-    from ..bench.pipeline_bench import _prepare as prep
+    from ..io.sources import prepare_image
 
-    return prep(img, config)
+    return prepare_image(img, config.source.target_width, config.source.grayscale)
 
 
 def video_frames(path: str | Path, config: Any):
-    """Frames of a video with their media timestamps, every ``source.skip``-th (index = position)."""
-    import cv2
+    """Frames of a video (``clearway.io.open_source`` with ``config.source``): media timestamps, every
+    ``source.skip``-th frame, index = position; a file without a decodable frame is a ``SourceError``."""
+    from ..io.sources import open_source
 
-    from ..types import Frame
-
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise InputError(f"cannot open video {path}")
-    fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
-    skip = max(int(getattr(config.source, "skip", 1)), 1)
-    i = 0
-    try:
-        while True:
-            ok, img = cap.read()
-            if not ok:
-                break
-            if i % skip == 0:
-                yield Frame(_prepare(img, config), index=i, timestamp=i / fps, source=str(path))
-            i += 1
-    finally:
-        cap.release()
-    if i == 0:
-        raise InputError(f"{path}: no frames could be decoded")
+    with open_source(path, config.source) as source:
+        yield from source.frames()
 
 
 def run_images(config: Any, labels: Sequence[GuidanceLabel], progress: bool = True) -> dict[int, FrameResult]:

@@ -93,6 +93,12 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
+def prepare_image(image: np.ndarray, target_width: int | None, grayscale: bool = False) -> np.ndarray:
+    """The pre-processing of every source frame: :func:`resize_to_width`, then :func:`to_gray` if ``grayscale``."""
+    image = resize_to_width(image, target_width)
+    return to_gray(image) if grayscale else image
+
+
 def split_side_by_side(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Left and right halves of a side-by-side stereo frame (odd widths drop the last column)."""
     half = image.shape[1] // 2
@@ -376,12 +382,9 @@ class Source:
         else:
             left, right = raw, None
         raw_size = None if left is None else (int(left.shape[1]), int(left.shape[0]))
-        left = resize_to_width(left, self.target_width)
+        left = prepare_image(left, self.target_width, self.grayscale)
         if right is not None:
-            right = resize_to_width(right, self.target_width)
-        if self.grayscale:
-            left = to_gray(left)
-            right = None if right is None else to_gray(right)
+            right = prepare_image(right, self.target_width, self.grayscale)
         return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name, raw_size=raw_size,
                      decode_error=damage, live=self.live)
 
