@@ -39,10 +39,6 @@ class OutputError(ClearwayError):
     """An output sink that cannot be written (unwritable path, closed socket)."""
 
 
-class NotBuiltError(ClearwayError):
-    """A feature that exists in the interface but is not implemented yet."""
-
-
 class MissingExtraError(ClearwayError, ImportError):
     """An optional dependency is not installed; the message names the extra."""
 

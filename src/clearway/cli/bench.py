@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from ..errors import ClearwayError, NotBuiltError
+from ..errors import ClearwayError
+from ..serialise import markdown_table
 from .common import handle_errors
 
 
@@ -50,8 +51,6 @@ def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick
         try:
             cfg = make()
             results.append(pb.bench_config(cfg, label, source, n, w, warmup_s))
-        except NotBuiltError as exc:
-            failures.append((label, f"not built yet: {exc}", 3))
         except ClearwayError as exc:
             failures.append((label, str(exc), 2))
     micro_result = micro_mod.collect(quick=quick) if micro else None
@@ -74,7 +73,7 @@ def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick
     if md_out:
         text = pb.to_markdown(results, machine) if results else "# clearway bench\n\nno config ran\n"
         if micro_result is not None and micro_result.rows:
-            text += "\n## Micro-benchmarks\n\n" + pb._md(micro_mod.HEADER, micro_mod.rows(micro_result)) + "\n"
+            text += "\n## Micro-benchmarks\n\n" + markdown_table(micro_mod.HEADER, micro_mod.rows(micro_result)) + "\n"
         Path(md_out).parent.mkdir(parents=True, exist_ok=True)
         Path(md_out).write_text(text, encoding="utf-8")
     if report_dir and results:

@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from ..errors import ClearwayError, NotBuiltError
+from ..errors import ClearwayError
 
 
 def config_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -42,9 +42,6 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
-        except NotBuiltError as exc:
-            click.echo(f"clearway: not built yet: {exc}", err=True)
-            sys.exit(3)
         except ClearwayError as exc:
             click.echo(f"clearway: error: {exc}", err=True)
             sys.exit(2)

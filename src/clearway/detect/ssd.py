@@ -10,8 +10,6 @@ map (line 0 is the ``???`` background), so ``names[c] = labelmap[c + 1]``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import cv2
 import numpy as np
 
@@ -19,11 +17,6 @@ from ..errors import ModelError
 from ..runtime import Session
 from ..types import Detections
 from .base import Detector, DetectorOptions, Prepared, input_layout, to_float_image
-
-
-def names_from_labelmap(lines: Sequence[str], offset: int = 1) -> dict[int, str]:
-    """``class index -> name`` for a label map whose first ``offset`` lines precede class 0."""
-    return {i - offset: n for i, n in enumerate(lines) if i >= offset}
 
 
 def output_roles(session: Session) -> dict[str, int]:

@@ -560,10 +560,6 @@ def _mb_depth(disp_path: Path, geo: StereoGeometry, mask_path: Path | None = Non
     return z
 
 
-def _kitti_lidar_variant(folder: Path, stem: str, variant: str) -> Path:
-    return folder / f"{stem}_{variant}.png"
-
-
 def _iter_subsets(path: Path) -> Iterator[Path]:
     yield path
     if path.is_dir():

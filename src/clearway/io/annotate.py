@@ -1,7 +1,8 @@
 """Pure drawing of a :class:`~clearway.types.FrameResult` onto its frame (OpenCV, BGR).
 
-Every function takes an image and returns a new annotated image; the input is never
-modified. Colours (BGR): green = safe / far, amber = caution / mid, red = warning / near.
+Every public function takes an image and returns a new annotated image; the input is never
+modified (``annotate`` draws every layer into one copy). Colours (BGR): green = safe / far,
+amber = caution / mid, red = warning / near.
 
 * boxes: coloured by the object's collision warning level if it has one, else by its
   distance tier (``detections.data["tier"]``: ``"near"``/``"mid"``/``"far"`` or 2/1/0),
@@ -108,12 +109,8 @@ def _detections_into(out: np.ndarray, detections: Detections | None, warnings: A
     return out
 
 
-def draw_geometry(image: np.ndarray, geometry: dict | None, alpha: float = 0.25) -> np.ndarray:
-    """The horizon (cyan line) and the metric ego corridor on the ground (tinted) from ``extras["geometry"]``."""
-    return _geometry_into(as_bgr(image), geometry, alpha)
-
-
 def _geometry_into(out: np.ndarray, geometry: dict | None, alpha: float = 0.25) -> np.ndarray:
+    """The horizon (cyan line) and the metric ego corridor on the ground (tinted) from ``extras["geometry"]``."""
     cv2 = _cv2()
     if not geometry or "camera" not in geometry:
         return out
@@ -218,12 +215,8 @@ def _inset_into(out: np.ndarray, depth: DepthMap | None, disparity: Disparity | 
     return out
 
 
-def draw_decision(image: np.ndarray, decision: Any) -> np.ndarray:
-    """The decision's action and message in a bar along the bottom, coloured by severity."""
-    return _decision_into(as_bgr(image), decision)
-
-
 def _decision_into(out: np.ndarray, decision: Any) -> np.ndarray:
+    """The decision's action and message in a bar along the bottom, coloured by severity."""
     cv2 = _cv2()
     if decision is None:
         return out
@@ -232,10 +225,6 @@ def _decision_into(out: np.ndarray, decision: Any) -> np.ndarray:
     text = f"{decision.action.value.upper()}: {decision.message}"
     _text(out, text, (6, h - 7), SEVERITY_COLOURS.get(decision.severity, WHITE), 0.55, background=False)
     return out
-
-
-def draw_fps(image: np.ndarray, fps: float | None) -> np.ndarray:
-    return _fps_into(as_bgr(image), fps)
 
 
 def _fps_into(out: np.ndarray, fps: float | None) -> np.ndarray:
