@@ -98,7 +98,7 @@ class DepthConfig(_Section):
 class StereoConfig(_Section):
     """Stereo disparity and metric distance (see ``clearway.stereo``, docs/stereo.md).
 
-    Defaults (issue #18, measured in docs/stereo.md): SGBM 3-way on grey images, P1/P2 = 8/32 * channels
+    Defaults (measured against plain SGBM in docs/stereo.md): SGBM 3-way on grey images, P1/P2 = 8/32 * channels
     * block_size^2, speckle window 0.06 % of the image, SGBM's internal + an explicit left-right check,
     disparity range from the calibration or from ``min_distance_m``.
     """
@@ -315,7 +315,7 @@ class CollisionConfig(_Section):
 
 
 class CameraConfig(_Section):
-    """The monocular camera model for metric geometry (issue #17; see docs/geometry.md).
+    """The monocular camera model for metric geometry (see docs/geometry.md).
 
     Intrinsics come from ``calibration`` (any format :func:`clearway.stereo.load_calibration` reads;
     the left camera), else ``focal_px``, else ``hfov_deg``; the principal point defaults to the image
@@ -360,7 +360,7 @@ class CameraConfig(_Section):
 
 
 class GeometryConfig(_Section):
-    """Per-object metric position, ego corridor and scale-change TTC (issue #17; docs/geometry.md).
+    """Per-object metric position, ego corridor and scale-change TTC (see docs/geometry.md).
 
     Runs when ``camera.enabled``. Distances from ground contact and class-size priors are combined
     with stereo / depth-model distances by inverse variance.

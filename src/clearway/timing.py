@@ -71,7 +71,7 @@ class BenchRow:
     """One line of a benchmark table: a named measurement, optionally against a baseline.
 
     ``ratio`` is ``baseline.median / stats.median`` (how many times faster than the baseline),
-    measured in the same run; ``target_ms`` is the issue's speed target, if any.
+    measured in the same run; ``target_ms`` is the speed target, if any.
     """
 
     name: str

@@ -531,7 +531,7 @@ class WarningLevel(str, enum.Enum):
 
 @dataclass
 class HazardWarning:
-    """A warning about one hazard (the issue's ``Warning``; renamed to not shadow the builtin).
+    """A warning about one hazard (a collision, a ground drop, lost perception), with its level.
 
     Attributes:
         kind: ``"collision"``, ``"ground_drop"``, ``"perception_lost"``, ...

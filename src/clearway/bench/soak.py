@@ -335,7 +335,7 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
             elif kind == "disk_full":
                 break_log()
                 state.faults.append(Fault(kind, time.monotonic(), 0.0, state.frames))
-            else:  # the disk fills during the stall: the watchdog's own log write fails (issue #15 item 8)
+            else:  # the disk fills during the stall: the watchdog's own log write fails (docs/reliability.md, item 8)
                 state.faults.append(Fault(kind, now, stall_s, state.frames))
                 reader.stall_until = now + stall_s
                 if stop.wait(min(0.3, stall_s / 4)):  # the frame in flight is written; then the disk is full

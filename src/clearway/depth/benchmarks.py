@@ -30,11 +30,12 @@ SEED_OVERHEAD = 0.15
 
 
 def _model(name: str, filename: str) -> Path | None:
-    try:
-        from ..models import resolve_model  # type: ignore[import-not-found]
+    from ..errors import ClearwayError
+    from ..models import resolve_model
 
+    try:
         return Path(resolve_model(name))
-    except Exception:
+    except ClearwayError:  # not cached: the shared copy, if there is one
         pass
     root = Path(os.environ.get("CLEARWAY_FIXTURES", "../shared")) / "models" / filename
     return root if root.is_file() else None

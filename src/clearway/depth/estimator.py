@@ -196,15 +196,12 @@ class DepthEstimator:
 
 
 def resolve_depth_model(model: str | Path) -> Path:
-    """A depth model path from a path or a registry name (via ``clearway.models`` when present)."""
+    """A depth model path from a path or a registry name (``clearway.models.resolve_model``)."""
+    from ..models import resolve_model
+
     path = Path(model).expanduser()
     if path.is_file():
         return path
-    try:
-        from ..models import resolve_model  # type: ignore[import-not-found]
-    except ImportError:
-        raise ModelError(f"depth model '{model}' is not a file, and the model registry (clearway.models) is not "
-                         f"available to resolve names; pass a path to a .onnx or .tflite file") from None
     return Path(resolve_model(model))
 
 

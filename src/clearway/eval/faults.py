@@ -1,4 +1,4 @@
-"""``clearway eval faults``: every fault probe of issue #15 on the shared data, as one table.
+"""``clearway eval faults``: every fault probe of docs/reliability.md on the shared data, as one table.
 
 Each probe injects one fault (a black or covered camera, a damaged file, a NaN model, a dead right
 camera, a failing mapping stage, a blind model, out-of-range settings, ...) into the real pipeline
@@ -502,7 +502,7 @@ class Probes:
         return ProbeResult("12", "truncated JPEG later in a folder", "that frame STOP camera_blocked (truncated JPEG)",
                            observed, "pass" if ok else "FAIL")
 
-    # -- issue #16 start-up rules --------------------------------------------------------
+    # -- start-up rules (clearway.startup) ----------------------------------------------
 
     def no_perception(self) -> ProbeResult:
         return self._refused("#16", "a config with no perception stage (detector off, no depth, no stereo)",

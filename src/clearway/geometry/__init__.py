@@ -1,4 +1,4 @@
-"""Monocular metric geometry (issue #17): camera model, horizon, ground-contact and size-prior distances,
+"""Monocular metric geometry (docs/geometry.md): camera model, horizon, ground-contact and size-prior distances,
 their combination with stereo / depth-model distances, per-object 3D position with sigma, the metric ego
 corridor and time to collision from scale change. Conventions in :mod:`clearway.geometry.camera`.
 

@@ -1,6 +1,6 @@
 """Micro-benchmarks of the geometry step (``clearway bench --micro``).
 
-Target (issue #17): the geometry step for 20 objects, ground contact + size prior + combination +
+Target: the geometry step for 20 objects, ground contact + size prior + combination +
 position + corridor + scale-change TTC (the stage with a fixed horizon), <= 0.2 ms median. The
 baseline is the same per-object maths in a plain Python loop (``math``), measured in the same call;
 the horizon cues (vanishing lines on a 640x360 frame, objects) are reported alongside (no target).

@@ -1,4 +1,4 @@
-"""Micro-benchmarks of the grid (issue #4 target: 20 boxes onto 6x8 + smoothing < 10 us median).
+"""Micro-benchmarks of the grid (target: 20 boxes onto 6x8 + smoothing < 10 us median).
 
 Run: ``python -c "from clearway.grid import benchmarks as b; [print(r) for r in b.run()]"``.
 The baseline is a straightforward per-cell Python reference (loops over cells and boxes,

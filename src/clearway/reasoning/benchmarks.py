@@ -1,6 +1,6 @@
 """Micro-benchmarks of the reasoning step (``clearway bench --micro``).
 
-Target (issue #7): the reasoning step - zones, tiers and the decision for 20 objects,
+Target: the reasoning step - zones, tiers and the decision for 20 objects,
 ground check excluded - under 0.2 ms median per frame. The baseline row is the same
 step for an empty frame, measured in the same call; the ground checks on a 640x480
 nearness map are reported alongside (no target).

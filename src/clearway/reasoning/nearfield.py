@@ -1,5 +1,5 @@
 """Near-field blocking from dense metric depth: walls, doors, fences and parked things that no
-detector names (issue #16).
+detector names (docs/reasoning.md).
 
 Input: metric depth ``H x W`` in metres (``DepthMap.metric_m``; ``NaN`` = unknown). The check
 looks at a horizontal band of rows (``rows``, fractions of the height; default 0.35-0.65, the band

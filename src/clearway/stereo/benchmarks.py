@@ -1,6 +1,6 @@
 """Micro-benchmarks of the stereo concept (``clearway bench --micro``).
 
-Issue #18 rows first, at 640x360 with 64 disparities on a synthetic textured pair, measured
+The SGBM reference rows first, at 640x360 with 64 disparities on a synthetic textured pair, measured
 interleaved (baseline and candidate alternate in one loop, so the shared machine's load hits both):
 the plain OpenCV SGBM reference (:func:`clearway.stereo.disparity.plain_sgbm`) against the default
 matcher (left margin + coarse left-right check), the full-scale left-right check and WLS; the learned
@@ -93,7 +93,7 @@ def interleaved(fns: dict[str, object], runs: int, warmup: int) -> dict[str, Sta
     return {k: Stats.of(v) for k, v in samples.items()}
 
 
-def issue18_rows(left: np.ndarray, right: np.ndarray, runs: int, warmup: int) -> list[BenchRow]:
+def sgbm_reference_rows(left: np.ndarray, right: np.ndarray, runs: int, warmup: int) -> list[BenchRow]:
     """Plain SGBM vs the default filters (and variants), and the learned backends, at 640x360 / 64."""
     from ..errors import ClearwayError
     from .disparity import StereoMatcher, plain_sgbm
@@ -120,7 +120,7 @@ def issue18_rows(left: np.ndarray, right: np.ndarray, runs: int, warmup: int) ->
         notes[method] = f"{method} through ONNX Runtime, photometric validity, {lm.nets[0].path.name}"
     stats = interleaved(fns, runs, warmup)
     base = f"stereo.plain_sgbm_{W}x{H}_nd{ND}"
-    rows = [BenchRow(base, stats["plain"], note="issue #18 reference: cv2.StereoSGBM 3way grey, P1 8*25, P2 32*25")]
+    rows = [BenchRow(base, stats["plain"], note="plain reference: cv2.StereoSGBM 3way grey, P1 8*25, P2 32*25")]
     for k, st in stats.items():
         if k == "plain":
             continue
@@ -140,7 +140,7 @@ def run(quick: bool = False) -> list[BenchRow]:
 
     runs, warmup = (8, 2) if quick else (40, 5)
     left, right = synthetic_pair()
-    rows: list[BenchRow] = issue18_rows(left, right, max(4, runs // 2) if quick else 20, 2)
+    rows: list[BenchRow] = sgbm_reference_rows(left, right, max(4, runs // 2) if quick else 20, 2)
 
     base_cfg = StereoConfig(num_disparities=ND, mode="sgbm", grayscale=False, uniqueness_ratio=10,
                             speckle_window_size=100, speckle_range=32, lr_check=False, pad_left=False)
@@ -174,14 +174,14 @@ def run(quick: bool = False) -> list[BenchRow]:
                     [build_collision(cfg)], concurrent=False)
     rows += _pipeline_rows(pipe, frames, runs, "stereo.e2e", "fixed boxes, no detector")
 
-    try:
-        from ..detect.stage import build as build_detector
+    from ..detect.stage import build as build_detector
 
+    try:
         det_cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(
             update={"enabled": True, "model": detector_model(), "classes": ["car", "truck", "bus", "person"],
                     "track": True})})
         det = build_detector(det_cfg)
-    except Exception as exc:  # the detector is another module; report why the row is missing
+    except Exception as exc:  # no model file or runtime here: report why the row is missing
         rows.append(BenchRow("stereo.with_detector", Stats.of([]), note=f"skipped: {type(exc).__name__}: {exc}"))
         return rows
     pipe = Pipeline([det, build_disparity(cfg)], [build_distance(cfg)], [build_collision(cfg)], concurrent=True)

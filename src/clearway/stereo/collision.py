@@ -41,14 +41,6 @@ from ..types import Detections, HazardWarning, WarningLevel
 _RANK = {WarningLevel.SAFE: 0, WarningLevel.CAUTION: 1, WarningLevel.WARNING: 2}
 _LEVELS = (WarningLevel.SAFE, WarningLevel.CAUTION, WarningLevel.WARNING)
 
-LEVEL_COLORS_BGR = {
-    WarningLevel.SAFE: (0, 200, 0),  # green
-    WarningLevel.CAUTION: (0, 176, 255),  # amber
-    WarningLevel.WARNING: (0, 0, 255),  # red
-}
-"""Box colours of seed 004 Fig. 6 (green safe, red risk) with amber for CAUTION, BGR."""
-
-
 def safe_distance(speed_mps: float, reaction_s: float, decel_mps2: float) -> float:
     """``d_safe = v*t_r + v^2/(2a)`` metres: distance covered while reacting plus braking distance."""
     if speed_mps < 0 or reaction_s < 0:

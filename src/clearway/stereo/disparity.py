@@ -1,6 +1,6 @@
 """Dense disparity with OpenCV StereoSGBM, left-right check and optional WLS filtering.
 
-Defaults (issue #18, measured against plain SGBM in docs/stereo.md): ``MODE_SGBM_3WAY`` on grey
+Defaults (measured against plain SGBM in docs/stereo.md): ``MODE_SGBM_3WAY`` on grey
 images, ``blockSize = 5``, ``P1 = 8*cn*5^2``, ``P2 = 32*cn*5^2`` (``cn`` = channels matched, 1 for
 grey), ``uniquenessRatio = 10``, speckle filter over regions smaller than 0.06 % of the image with
 a 2 px range, and a left-right consistency check (1 px). SGBM's own parabolic sub-pixel fit gives
@@ -253,7 +253,7 @@ class StereoMatcher:
 
 def plain_sgbm(left: np.ndarray, right: np.ndarray, num_disparities: int, block_size: int = 5
                ) -> tuple[np.ndarray, np.ndarray]:
-    """The plain OpenCV reference of issue #18: ``cv2.StereoSGBM`` MODE_SGBM_3WAY on grey images,
+    """The plain OpenCV baseline of docs/stereo.md: ``cv2.StereoSGBM`` MODE_SGBM_3WAY on grey images,
     ``P1 = 8*bs^2``, ``P2 = 32*bs^2``, ``uniquenessRatio 10``, ``speckleWindowSize 100``,
     ``speckleRange 2``, OpenCV defaults otherwise. Returns ``(disparity_px, valid)`` (valid = matched)."""
     import cv2
