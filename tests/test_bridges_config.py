@@ -5,15 +5,15 @@ from __future__ import annotations
 import pytest
 from click.testing import CliRunner
 
-from clearway.assembly import build_pipeline
 from clearway.cli.run import cli_overrides
 from clearway.config import Config, load_config
 from clearway.errors import ConfigError
+from clearway.pipeline import Pipeline
 
 
 def test_off_unless_asked_for():
     blind_ok = Config.model_validate({"reasoning": {"enabled": False}})  # no perception needed without reasoning
-    assert "bridges" not in [s.name for s in build_pipeline(blind_ok).stages]
+    assert "bridges" not in [s.name for s in Pipeline.from_config(blind_ok).stages]
     for preset in ("desktop", "pi", "mcu", "glasses", "vehicle"):
         assert not load_config(preset=preset).bridges.requested
 

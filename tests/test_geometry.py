@@ -180,12 +180,13 @@ def test_horizon_row_outside_the_image_is_a_config_error():
 
 
 def test_camera_without_intrinsics_or_with_a_steep_pitch_fails_at_start_up():
-    from clearway.assembly import build_pipeline
+    from clearway.pipeline import Pipeline
 
     with pytest.raises(ConfigError, match="camera.calibration, camera.focal_px or camera.hfov_deg"):
-        build_pipeline(load_config(overrides=["camera.enabled=true"]))
+        Pipeline.from_config(load_config(overrides=["camera.enabled=true"]))
     with pytest.raises(ConfigError, match="camera.pitch_deg"):
-        build_pipeline(load_config(overrides=["camera.enabled=true", "camera.hfov_deg=70", "camera.pitch_deg=50"]))
+        Pipeline.from_config(load_config(overrides=["camera.enabled=true", "camera.hfov_deg=70",
+                                                    "camera.pitch_deg=50"]))
 
 
 def test_camera_model_rescales_with_the_frame(shared):

@@ -52,7 +52,7 @@ def test_kitti_detector_distances_meet_the_issue_targets(shared):
 def test_highway_adjacent_lane_cars_are_outside_the_corridor(shared):
     import cv2
 
-    from clearway.assembly import build_pipeline
+    from clearway.pipeline import Pipeline
     from clearway.types import Frame
 
     folder = shared("data", "guidance", "udacity_highway_stills")
@@ -60,7 +60,7 @@ def test_highway_adjacent_lane_cars_are_outside_the_corridor(shared):
         "stereo.enabled=false", "collision.enabled=false", "detector.track=false",
         f"detector.model='{_detector(shared)}'"])
     cars = 0
-    with build_pipeline(cfg) as pipe:
+    with Pipeline.from_config(cfg) as pipe:
         for path in sorted(folder.glob("*.jpg")):
             pipe.reset()  # independent stills, not a clip
             r = pipe(Frame(cv2.imread(str(path)), 0, 0.0))

@@ -1,10 +1,12 @@
-"""Turn a :class:`~clearway.config.Config` into a :class:`~clearway.pipeline.Pipeline`.
+"""Turn a :class:`~clearway.config.Config` into the stages of a :class:`~clearway.pipeline.Pipeline`.
 
 Each concept module exposes stage *builders*: ``build(config) -> Stage | None``
 (``None`` when the config leaves that stage off). The table below fixes which
 builders exist and the order stages run in; modules are imported lazily, only
 when their section is used. Users add their own stages with
 ``[[pipeline.extra_stages]]`` (``group``, ``factory = "pkg.mod:build"``, ``options``).
+:meth:`Pipeline.from_config <clearway.pipeline.Pipeline.from_config>` calls :func:`build_stages`;
+this module does not import :mod:`clearway.pipeline` (no import cycle).
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from typing import Any
 
 from .config import Config
 from .errors import ConfigError
-from .pipeline import Pipeline, Stage
 
 # (group, "module:function", config section whose ``enabled`` gates the import) in run order.
 # A section of None means the builder itself decides (it returns None when nothing is asked for).
@@ -50,10 +51,12 @@ def resolve(spec: str) -> Callable[..., Any]:
         raise ConfigError(f"'{mod_name}' has no attribute '{attr}'") from None
 
 
-def build_pipeline(config: Config | None = None) -> Pipeline:
-    """Build every stage the config enables, in the order of :data:`BUILDERS`."""
-    config = config or Config()
-    groups: dict[str, list[Stage]] = {"perception": [], "mapping": [], "reasoning": [], "outputs": []}
+def build_stages(config: Config) -> dict[str, list[Any]]:
+    """Build every stage the config enables, in the order of :data:`BUILDERS`, plus the user's
+    ``extra_stages``; returns ``{group: [stage, ...]}`` for ``perception``, ``mapping``, ``reasoning``,
+    ``outputs``. Refuses (``ConfigError``, every built stage closed) a pipeline that cannot see
+    obstacles (:func:`clearway.startup.check_perception`)."""
+    groups: dict[str, list[Any]] = {"perception": [], "mapping": [], "reasoning": [], "outputs": []}
     for group, spec, section in BUILDERS:
         if section is not None and not getattr(config, section).enabled:
             continue
@@ -62,10 +65,9 @@ def build_pipeline(config: Config | None = None) -> Pipeline:
             groups[group].append(stage)
     for extra in config.pipeline.extra_stages:
         stage = resolve(extra.factory)(config, **extra.options)
-        if not isinstance(stage, Stage):
+        if not (callable(stage) and isinstance(getattr(stage, "name", None), str)):
             raise ConfigError(f"{extra.factory} did not return a stage (needs .name and __call__)")
         groups[extra.group].append(stage)
-    from .health import build as build_health
     from .startup import check_perception
 
     try:
@@ -76,4 +78,4 @@ def build_pipeline(config: Config | None = None) -> Pipeline:
             if callable(close):
                 close()
         raise
-    return Pipeline(**groups, concurrent=config.pipeline.concurrent, config=config, health=build_health(config))
+    return groups

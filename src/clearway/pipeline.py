@@ -112,10 +112,15 @@ class Pipeline:
 
     @classmethod
     def from_config(cls, config: Any = None) -> Pipeline:
-        """Build the stages a :class:`~clearway.config.Config` asks for."""
-        from .assembly import build_pipeline
+        """Build the stages a :class:`~clearway.config.Config` asks for (``None``: the defaults), in the
+        order of :data:`clearway.assembly.BUILDERS`, with the frame-health check of :mod:`clearway.health`."""
+        from .assembly import build_stages
+        from .config import Config
+        from .health import build as build_health
 
-        return build_pipeline(config)
+        config = config if config is not None else Config()
+        return cls(**build_stages(config), concurrent=config.pipeline.concurrent, config=config,
+                   health=build_health(config))
 
     @property
     def stages(self) -> list[Stage]:

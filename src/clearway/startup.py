@@ -1,6 +1,6 @@
 """Start-up refusals: a pipeline that cannot see obstacles is an error before the first frame.
 
-Two rules, checked by :func:`clearway.assembly.build_pipeline` once every stage is built:
+Two rules, checked by :func:`clearway.assembly.build_stages` once every stage is built:
 
 * a pipeline that makes decisions (``reasoning.enabled``) with **no perception stage** is a
   :class:`~clearway.errors.ConfigError` that says what to add (not a per-frame "perception lost");

@@ -16,7 +16,7 @@ has ``schema`` (version), ``kind``, ``run_id`` and ``wall_time`` (Unix seconds):
 
 The stage is thread-safe: the run loop's watchdog writes events from its own thread.
 
-Fail-safe rules (issue #15):
+Fail-safe rules (docs/reliability.md):
 
 * **every frame sends a link message**, and it is an all-blocked ``STOP`` with the
   ``FAIL_SAFE`` flag whenever the frame has an error, no grid or a safe-stop decision (the
@@ -643,7 +643,9 @@ class OutputsStage:
 
 
 def check_config(config: Any) -> None:
-    """Check every configured output can be written, without opening sinks (raises :class:`OutputError`)."""
+    """Check every configured output can be written, without opening sinks (raises :class:`OutputError`).
+
+    The bridges (MCAP, Foxglove, MAVLink, ROS 2) are checked by :func:`clearway.bridges.stage.check_config`."""
     out = config.output
     if out.video:
         check_writable(out.video, "video")
@@ -653,11 +655,6 @@ def check_config(config: Any) -> None:
         parse_host_port(out.udp)
     if out.udp and out.serial:
         raise OutputError("choose one grid link: output.udp or output.serial, not both")
-    bridges = getattr(config, "bridges", None)
-    if bridges is not None and bridges.requested:  # MCAP / Foxglove / MAVLink / ROS 2 node targets and extras
-        from ..bridges.stage import check_config as check_bridges
-
-        check_bridges(config)
     if out.udp or out.serial:
         link_key(out)
 

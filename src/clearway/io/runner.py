@@ -336,6 +336,10 @@ def run(source: Any, config: Any = None, *, right: Any = None, pipeline: Any = N
 
     cfg = config if config is not None else Config()
     check_config(cfg)
+    if cfg.bridges.requested:  # MCAP / Foxglove / MAVLink / ROS 2 node targets and extras
+        from ..bridges.stage import check_config as check_bridges
+
+        check_bridges(cfg)
     src = open_source(source, cfg.source, right=right)
     try:
         pipe = pipeline if pipeline is not None else Pipeline.from_config(cfg)
