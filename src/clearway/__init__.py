@@ -1,7 +1,8 @@
 """clearway: camera (mono or stereo) to obstacle awareness and navigation guidance.
 
 ``import clearway`` is light: it loads numpy and the data model only. Models,
-OpenCV-heavy stages and optional stacks are imported when first used.
+OpenCV-heavy stages and optional stacks are imported when first used. Citations such as
+``seed 003 Alg. 3`` refer to the specification documents listed in docs/references.md.
 """
 
 from __future__ import annotations

@@ -232,8 +232,8 @@ class ReasoningConfig(_Section):
     enabled: bool = True
     zone_left: float = Field(0.33, gt=0, lt=1, description="Left zone when box centre x / width < this")
     zone_right: float = Field(0.66, gt=0, lt=1, description="Right zone when box centre x / width > this")
-    near: float = Field(0.67, ge=0, le=1, description="Near tier when nearness >= this (seed §3.5)")
-    far: float = Field(0.33, ge=0, le=1, description="Far tier when nearness < this (seed §3.5)")
+    near: float = Field(0.67, ge=0, le=1, description="Near tier when nearness >= this (seed 002 §3.5)")
+    far: float = Field(0.33, ge=0, le=1, description="Far tier when nearness < this (seed 002 §3.5)")
     near_m: float = Field(2.0, gt=0, description="metric Near tier when distance < this, metres")
     far_m: float = Field(5.0, gt=0, description="metric Far tier when distance >= this, metres")
     tier_sample: Literal["center", "median"] = Field(

@@ -1,6 +1,6 @@
 """``clearway demo``: the whole system offline, on a generated stereo clip (no camera, no downloads, no weights).
 
-Generates a short synthetic street clip with seed-000-style nuisances (camera shake, a distant
+Generates a short synthetic street clip with seed 000 nuisances (camera shake, a distant
 object, noise, dropout), writes it as a scene folder, runs the weights-free stereo path
 (SGBM -> obstacle map -> distance-aware grid -> smoothing -> decision -> collision warning ->
 speech) through :meth:`Pipeline.from_config`, and evaluates the run against the scene's own GT.

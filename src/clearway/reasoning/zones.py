@@ -8,13 +8,13 @@ missing or NaN depth. Unknown is never far: a box whose metric distance the dept
 not know (``metric_m`` NaN there) has unknown nearness too, and the decision engine treats
 unknown as near when it weighs risks.
 
-Tiers (seed §3.5; Stage 4 of the same seed states the inverse, "Near (< 0.33)",
+Tiers (seed 002 §3.5; Stage 4 of the same seed states the inverse, "Near (< 0.33)",
 which contradicts §3.5 and the 1 = near convention of §3.3, so §3.5 is used):
 
 * nearness: Near ``n >= near`` (0.67), Medium ``far <= n < near``, Far ``n < far`` (0.33);
 * metres:   Near ``d < near_m`` (2 m), Medium ``near_m <= d < far_m``, Far ``d >= far_m`` (5 m).
 
-Zones (seed §3.5): Left ``cx < zone_left`` (0.33), Center ``zone_left <= cx <= zone_right``,
+Zones (seed 002 §3.5): Left ``cx < zone_left`` (0.33), Center ``zone_left <= cx <= zone_right``,
 Right ``cx > zone_right`` (0.66). When the geometry stage knows an object's ground footprint
 (``detections.data["in_path"]`` 1/0), Center means *in the metric ego corridor* and Left/Right the
 side of the footprint instead (:func:`metric_zones`); objects with unknown geometry keep the thirds.

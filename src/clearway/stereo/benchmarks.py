@@ -4,7 +4,7 @@ The SGBM reference rows first, at 640x360 with 64 disparities on a synthetic tex
 interleaved (baseline and candidate alternate in one loop, so the shared machine's load hits both):
 the plain OpenCV SGBM reference (:func:`clearway.stereo.disparity.plain_sgbm`) against the default
 matcher (left margin + coarse left-right check), the full-scale left-right check and WLS; the learned
-backends' cost per frame (HITNet, AnyNet) when their models are found. Then the seed-004 rows:
+backends' cost per frame (HITNet, AnyNet) when their models are found. Then the seed 004 rows:
 SGBM at 640x360 with 64 disparities (seed 004 parameters), its
 variants against it (3-way mode, half-resolution matching), per-object distance for 10 boxes,
 the stereo pipeline end to end (disparity -> distance + obstacle map -> collision), and, when the

@@ -97,7 +97,7 @@ def generate_scene(
     Args:
         spec: a :class:`SceneSpec`, or a scenario name (``"corridor"``, ``"street"``, ``"dropoff"``).
         seed: seed of a named scenario (a given ``SceneSpec`` keeps its own seed).
-        nuisances: switch on the seed-000-style nuisances for a named scenario.
+        nuisances: switch on the seed 000 nuisances for a named scenario.
         duration_s, camera, rules: replace these fields of the spec.
         progress: called as ``progress(done, total)`` after each frame.
     """

@@ -279,7 +279,7 @@ def scenario(name: str, seed: int = 0, *, nuisances: bool | Nuisances = False, *
     """A named scene preset: ``"corridor"``, ``"street"`` or ``"dropoff"``.
 
     ``seed`` jitters object positions and speeds a little (and seeds textures and
-    nuisances); ``nuisances=True`` switches on the seed-000-style nuisance set;
+    nuisances); ``nuisances=True`` switches on the seed 000 nuisance set;
     ``changes`` replace :class:`SceneSpec` fields (e.g. ``duration_s=2.0`` or
     ``camera=StereoCameraSpec(width=320, height=180)``).
     """
