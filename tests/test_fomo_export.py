@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from clearway.train.fomo_targets import blobs, centroid_targets, match_centroids, prf
+from clearway.detect.fomo import blobs
+from clearway.train.fomo_targets import centroid_targets, match_centroids, prf
 
 from conftest import REPO
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .model import Box, Dataset, Issue, Sample, check_box, find_image, image_size, ordered_classes
+from .model import Box, Dataset, Issue, Sample, check_box, find_image, ordered_classes, sized_sample
 
 KITTI_CLASSES = ["Car", "Van", "Truck", "Pedestrian", "Person_sitting", "Cyclist", "Tram", "Misc"]
 
@@ -28,11 +28,9 @@ def read_kitti(labels: str | Path, images: str | Path | None = None, *, drop: tu
         if image is None:
             issues.append(Issue(txt, 0, f"image '{txt.stem}' not found in {image_dir}"))
             continue
-        size = image_size(image)
-        if size is None:
-            issues.append(Issue(image, 0, "unreadable image"))
+        sample = sized_sample(image, issues)
+        if sample is None:
             continue
-        sample = Sample(image, *size)
         for n, raw in enumerate(txt.read_text(errors="replace").splitlines(), 1):
             parts = raw.split()
             if not parts:

@@ -128,6 +128,15 @@ def image_size(path: Path) -> tuple[int, int] | None:
     return int(img.shape[1]), int(img.shape[0])
 
 
+def sized_sample(image: Path, issues: list[Issue]) -> Sample | None:
+    """A :class:`Sample` of ``image`` with its size read from the file, or ``None`` (and an issue) if unreadable."""
+    size = image_size(image)
+    if size is None:
+        issues.append(Issue(image, 0, "unreadable image"))
+        return None
+    return Sample(image, *size)
+
+
 def find_image(folder: Path, stem: str) -> Path | None:
     """The image called ``stem`` with any known suffix in ``folder`` (None if there is none)."""
     for suf in IMAGE_SUFFIXES:

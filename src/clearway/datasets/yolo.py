@@ -20,7 +20,7 @@ from typing import Any
 import yaml
 
 from ..errors import InputError
-from .model import IMAGE_SUFFIXES, Box, Dataset, Issue, Sample, image_size
+from .model import IMAGE_SUFFIXES, Box, Dataset, Issue, Sample, sized_sample
 
 SPLITS = ("train", "val", "test")
 
@@ -169,14 +169,12 @@ def read_yolo(source: str | Path) -> tuple[Dataset, dict[str, list[Path]]]:
             if not img.is_file():
                 issues.append(Issue(img, 0, "image listed in the split does not exist"))
                 continue
-            size = image_size(img)
-            if size is None:
-                issues.append(Issue(img, 0, "unreadable image"))
+            sample = sized_sample(img, issues)
+            if sample is None:
                 continue
-            sample = Sample(img, *size)
             txt = label_path(img)
             if txt.is_file():
-                sample.boxes = read_label_file(txt, names, size[0], size[1], issues)
+                sample.boxes = read_label_file(txt, names, sample.width, sample.height, issues)
             seen[img] = sample
             samples.append(sample)
     return Dataset(samples, list(names), issues), splits

@@ -51,21 +51,31 @@ class FomoDetector(Detector):
         H, W = prepared.src_hw
         cw, ch = W / gw, H / gh
         boxes, scores, classes = [], [], []
-        for c in range(1, probs.shape[-1]):
-            p = probs[..., c]
-            mask = (p >= self.options.conf).astype(np.uint8)
-            if not mask.any():
-                continue
-            n, lab = cv2.connectedComponents(mask, connectivity=8)
-            for k in range(1, n):
-                rr, cc = np.nonzero(lab == k)
-                wgt = p[rr, cc]
-                cx = float(((cc + 0.5) * wgt).sum() / wgt.sum()) * cw
-                cy = float(((rr + 0.5) * wgt).sum() / wgt.sum()) * ch
-                boxes.append([cx - cw / 2, cy - ch / 2, cx + cw / 2, cy + ch / 2])
-                scores.append(float(wgt.max()))
-                classes.append(c)
+        for c, gx, gy, peak in blobs(probs, self.options.conf):
+            cx, cy = gx * cw, gy * ch
+            boxes.append([cx - cw / 2, cy - ch / 2, cx + cw / 2, cy + ch / 2])
+            scores.append(peak)
+            classes.append(c + 1)
         if not boxes:
             return Detections.empty(self.model_names)
         xyxy = np.clip(np.array(boxes, np.float32), 0, [W, H, W, H])
         return Detections(xyxy, scores, classes, self.model_names)
+
+
+def blobs(prob: np.ndarray, conf: float) -> list[tuple[int, float, float, float]]:
+    """``(class, cx, cy, peak)`` per 8-connected group of cells with ``p >= conf``: the FOMO decoder's rule,
+    shared with training metrics. ``prob``: ``h x w x C`` softmax with channel 0 the background, so
+    ``class`` 0 is channel 1; the centroid is in cell units (probability-weighted mean of cell centres)."""
+    out = []
+    for c in range(1, prob.shape[-1]):
+        p = prob[..., c]
+        mask = (p >= conf).astype(np.uint8)
+        if not mask.any():
+            continue
+        n, lab = cv2.connectedComponents(mask, connectivity=8)
+        for k in range(1, n):
+            rr, cc = np.nonzero(lab == k)
+            w = p[rr, cc]
+            out.append((c - 1, float(((cc + 0.5) * w).sum() / w.sum()), float(((rr + 0.5) * w).sum() / w.sum()),
+                        float(w.max())))
+    return out

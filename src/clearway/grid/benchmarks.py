@@ -65,7 +65,8 @@ def run(quick: bool = False) -> list[BenchRow]:
     st = measure(fast, runs=runs, warmup=500)
     rows_out = [BenchRow("grid.project+smooth 20 boxes 6x8", st, baseline="per-cell Python reference",
                          ratio=base.median / st.median, target_ms=TARGET_MS,
-                         note=f"reference median {base.median * 1e3:.1f} us; seed 000 Table II desktop 0.11 + ~0.01 ms")]
+                         note=f"reference median {base.median * 1e3:.1f} us; "
+                              "seed 000 Table II desktop 0.11 + ~0.01 ms")]
     rows_out.append(BenchRow("grid.project 20 boxes 6x8", measure(lambda: project_boxes(boxes, size, rows, cols),
                                                                    runs=runs, warmup=500)))
     g = project_boxes(boxes, size, rows, cols)

@@ -24,8 +24,9 @@ import cv2
 import numpy as np
 
 from ..datasets.yolo import read_yolo
+from ..detect.fomo import blobs
 from ..errors import ConfigError, InputError, MissingExtraError
-from .fomo_targets import augment, blobs, centroid_targets, match_centroids, prf
+from .fomo_targets import augment, centroid_targets, match_centroids, prf
 from .ultralytics_train import TRAIN_ENV_HINT
 
 

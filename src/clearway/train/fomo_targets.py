@@ -45,24 +45,6 @@ def augment(image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator) -> t
     return image, b
 
 
-def blobs(prob: np.ndarray, conf: float) -> list[tuple[int, float, float, float]]:
-    """``(class, cx, cy, peak)`` per 8-connected group of cells with ``p >= conf`` (the FOMO decoder's rule),
-    centroid in cell units (probability-weighted mean of cell centres). ``prob``: ``h x w x C`` softmax."""
-    out = []
-    for c in range(1, prob.shape[-1]):
-        p = prob[..., c]
-        mask = (p >= conf).astype(np.uint8)
-        if not mask.any():
-            continue
-        n, lab = cv2.connectedComponents(mask, connectivity=8)
-        for k in range(1, n):
-            rr, cc = np.nonzero(lab == k)
-            w = p[rr, cc]
-            out.append((c - 1, float(((cc + 0.5) * w).sum() / w.sum()), float(((rr + 0.5) * w).sum() / w.sum()),
-                        float(w.max())))
-    return out
-
-
 def match_centroids(pred: list[tuple[int, float, float]], gt_boxes: np.ndarray) -> tuple[int, int, int]:
     """(TP, FP, FN): a predicted centroid is right when it lies inside a not yet matched GT box of its class
     (greedy, each GT box matched at most once; the smallest containing box first). Same units for both."""
