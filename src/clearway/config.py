@@ -98,7 +98,7 @@ class DepthConfig(_Section):
 class StereoConfig(_Section):
     """Stereo disparity and metric distance (see ``clearway.stereo``, docs/stereo.md).
 
-    Defaults (issue #18, measured in docs/stereo.md): SGBM 3-way on grey images, P1/P2 = 8/32 * channels
+    Defaults (measured against plain SGBM in docs/stereo.md): SGBM 3-way on grey images, P1/P2 = 8/32 * channels
     * block_size^2, speckle window 0.06 % of the image, SGBM's internal + an explicit left-right check,
     disparity range from the calibration or from ``min_distance_m``.
     """
@@ -232,8 +232,8 @@ class ReasoningConfig(_Section):
     enabled: bool = True
     zone_left: float = Field(0.33, gt=0, lt=1, description="Left zone when box centre x / width < this")
     zone_right: float = Field(0.66, gt=0, lt=1, description="Right zone when box centre x / width > this")
-    near: float = Field(0.67, ge=0, le=1, description="Near tier when nearness >= this (seed §3.5)")
-    far: float = Field(0.33, ge=0, le=1, description="Far tier when nearness < this (seed §3.5)")
+    near: float = Field(0.67, ge=0, le=1, description="Near tier when nearness >= this (seed 002 §3.5)")
+    far: float = Field(0.33, ge=0, le=1, description="Far tier when nearness < this (seed 002 §3.5)")
     near_m: float = Field(2.0, gt=0, description="metric Near tier when distance < this, metres")
     far_m: float = Field(5.0, gt=0, description="metric Far tier when distance >= this, metres")
     tier_sample: Literal["center", "median"] = Field(
@@ -315,7 +315,7 @@ class CollisionConfig(_Section):
 
 
 class CameraConfig(_Section):
-    """The monocular camera model for metric geometry (issue #17; see docs/geometry.md).
+    """The monocular camera model for metric geometry (see docs/geometry.md).
 
     Intrinsics come from ``calibration`` (any format :func:`clearway.stereo.load_calibration` reads;
     the left camera), else ``focal_px``, else ``hfov_deg``; the principal point defaults to the image
@@ -360,7 +360,7 @@ class CameraConfig(_Section):
 
 
 class GeometryConfig(_Section):
-    """Per-object metric position, ego corridor and scale-change TTC (issue #17; docs/geometry.md).
+    """Per-object metric position, ego corridor and scale-change TTC (see docs/geometry.md).
 
     Runs when ``camera.enabled``. Distances from ground contact and class-size priors are combined
     with stereo / depth-model distances by inverse variance.

@@ -1,4 +1,4 @@
-"""``clearway eval faults``: every fault probe of issue #15 on the shared data, as one table.
+"""``clearway eval faults``: every fault probe of docs/reliability.md on the shared data, as one table.
 
 Each probe injects one fault (a black or covered camera, a damaged file, a NaN model, a dead right
 camera, a failing mapping stage, a blind model, out-of-range settings, ...) into the real pipeline
@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..serialise import markdown_table
 
 WALK = "video/shakib75bd_test_video2.mp4"
 KITTI = "stereo/kitti_object_000107"
@@ -500,7 +502,7 @@ class Probes:
         return ProbeResult("12", "truncated JPEG later in a folder", "that frame STOP camera_blocked (truncated JPEG)",
                            observed, "pass" if ok else "FAIL")
 
-    # -- issue #16 start-up rules --------------------------------------------------------
+    # -- start-up rules (clearway.startup) ----------------------------------------------
 
     def no_perception(self) -> ProbeResult:
         return self._refused("#16", "a config with no perception stage (detector off, no depth, no stereo)",
@@ -556,11 +558,8 @@ def run_faults(data: str | Path, models: str | Path | None = None, *, frames: in
 
 def table(rows: list[ProbeResult]) -> str:
     """The Markdown table: item, fault, expected, observed, verdict."""
-    out = ["| # | fault | expected | observed | verdict |", "|---|---|---|---|---|"]
-    for r in rows:
-        cells = [r.item, r.fault, r.expected, r.observed, r.verdict]
-        out.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
-    return "\n".join(out)
+    return markdown_table(["#", "fault", "expected", "observed", "verdict"],
+                          [[r.item, r.fault, r.expected, r.observed, r.verdict] for r in rows])
 
 
 # --------------------------------------------------------------------------- injected stages
