@@ -13,7 +13,7 @@ from clearway.config import load_config
 from clearway.eval.dispatch import label_frames
 from clearway.eval.guidance import video_frames
 
-from conftest import shared_path
+from support.paths import shared_path
 
 
 def _folder(tmp_path):
