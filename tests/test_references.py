@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, fixtures_root
+from support.paths import REPO, fixtures_root
 
 SCANNED = ("src", "docs", "tests")
 SUFFIXES = {".py", ".md", ".toml", ".h", ".txt", ".yaml"}
