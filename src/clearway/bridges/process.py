@@ -31,6 +31,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -210,10 +211,13 @@ class BridgeProcess:
     def __init__(self, spec: ProcessSpec, *, start_timeout_s: float = 60.0):
         child_rx, tx = os.pipe()
         rx, child_tx = os.pipe()
+        # the child imports the very clearway this process runs (a source checkout, a test's sys.path)
+        root = str(Path(__file__).resolve().parents[2])
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "clearway.bridges.process", str(child_rx), str(child_tx)],
-                pass_fds=(child_rx, child_tx), stdin=subprocess.DEVNULL, start_new_session=True)
+                pass_fds=(child_rx, child_tx), stdin=subprocess.DEVNULL, start_new_session=True, env=env)
         except OSError as exc:
             for fd in (child_rx, tx, rx, child_tx):
                 os.close(fd)
@@ -233,7 +237,8 @@ class BridgeProcess:
             reply = self._rx.recv()
         except (EOFError, OSError) as exc:
             self._abort()
-            raise OutputError(f"the bridges process exited at start ({exc or 'no reply'})") from None
+            raise OutputError(f"the bridges process exited at start (exit code {self._proc.returncode}, "
+                              f"{type(exc).__name__}; its error is above)") from None
         except BaseException:
             self._abort()
             raise
