@@ -102,6 +102,7 @@ class BridgesStage:
         self._final: dict[str, Any] | None = None
         self._encode_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._encode_cpu_ms: collections.deque[float] = collections.deque(maxlen=2000)
+        self._jpeg_cpu_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._worker = None
         if self.sinks and process is None:
             for topic in TOPICS:  # generate the CDR encoders now, not on the first frame
@@ -148,7 +149,10 @@ class BridgesStage:
         result, ns, *stale = item
         cfg = self.cfg
         if self.process is not None:  # JPEG here (no GIL held), the rest in the bridges process
+            c0 = time.thread_time()
             jpeg = encode_jpeg(result.frame.image, cfg.jpeg_quality) if cfg.image and not stale else None
+            if jpeg is not None:
+                self._jpeg_cpu_ms.append((time.thread_time() - c0) * 1e3)
             self.process.send(Payload(slim_result(result), ns, Camera.for_result(result, cfg.camera_hfov_deg), jpeg))
             return
         frame = encode_frame(result, ns, frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
@@ -193,6 +197,8 @@ class BridgesStage:
                               "fail_safe_published": self.stale_published}
         child = self.process.status if self.process is not None else None
         if child is not None:  # the worker process: messages + CDR + publishing, per frame
+            # of encode_cpu_ms_median on the bridges thread, the JPEG (OpenCV, GIL released); the rest holds the GIL
+            out["encoder"]["jpeg_cpu_ms_median"] = _median(self._jpeg_cpu_ms)
             out["encoder"]["process"] = {k: child.get(k) for k in
                                          ("pid", "frames", "errors", "last_error", "encode_ms_median",
                                           "encode_cpu_ms_median", "killed")}
@@ -232,7 +238,8 @@ class BridgesStage:
                          "on the bridges thread")
         proc = enc.get("process") or {}
         if proc.get("encode_cpu_ms_median") is not None:
-            parts.append(f"{proc['encode_cpu_ms_median']} ms CPU/frame in the bridges process")
+            parts.append(f"of which JPEG {enc.get('jpeg_cpu_ms_median')} ms; "
+                         f"{proc['encode_cpu_ms_median']} ms CPU/frame in the bridges process")
         if enc.get("dropped") or enc.get("errors") or any(self.sink_errors.values()):
             parts.append(f"dropped {enc.get('dropped', 0)} frames, errors {enc.get('errors', 0)} "
                          f"{self.sink_errors} {enc.get('last_error', '')}")
