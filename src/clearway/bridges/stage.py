@@ -15,6 +15,7 @@ bridge is configured (``bridges.mcap``, ``bridges.foxglove``, ``bridges.mavlink`
 from __future__ import annotations
 
 import collections
+import os
 import statistics
 import sys
 import time
@@ -283,15 +284,15 @@ def check_config(config: Config) -> None:
 def build(config: Config | None = None, *, worker_process: bool | None = None) -> BridgesStage | None:
     """The bridges stage for ``config.bridges`` (``None`` when no bridge is asked for).
 
-    ``worker_process`` (default: whenever there is an MCAP recording or a Foxglove server and no ROS
-    node) runs those two in the bridges process (:mod:`.process`); ``False`` keeps them on the bridges
+    ``worker_process`` (default: on POSIX, whenever there is an MCAP recording or a Foxglove server and
+    no ROS node) runs those two in the bridges process (:mod:`.process`); ``False`` keeps them on the bridges
     thread of this process."""
     config = config or Config()
     cfg = config.bridges
     if not cfg.requested:
         return None
     if worker_process is None:
-        worker_process = bool(cfg.mcap or cfg.foxglove) and not cfg.ros_node
+        worker_process = bool(cfg.mcap or cfg.foxglove) and not cfg.ros_node and os.name == "posix"
     if worker_process and cfg.ros_node:
         raise ValueError("the ROS 2 node bridge runs in the frame process: worker_process=False")
     opened: list[Any] = []
