@@ -194,3 +194,17 @@ def _children() -> list[int]:
     except OSError:
         pytest.skip("no /proc children list on this system")
     return [int(p) for p in text.split() if not _gone(int(p))]
+
+
+def test_a_dead_foxglove_worker_counts_frames_as_no_client():
+    """With the server's process gone nobody can be subscribed: frames are not encoded for nobody."""
+    from clearway.bridges.stage import build
+
+    stage = build(Config.model_validate({"bridges": {"foxglove": "127.0.0.1:0"}}))
+    stage.process.wanted_now = True  # as if a client had been subscribed when the child died
+    os.kill(stage.process.pid, signal.SIGKILL)
+    assert _wait(lambda: not stage.foxglove.wanted())
+    for i in range(3):
+        stage(make_result(i, i / 10))
+    stage.close()
+    assert stage.no_client == 3 and stage.stats()["encoder"]["submitted"] == 0

@@ -41,6 +41,8 @@ from ..types import Frame, FrameResult
 
 STATUS_EVERY_S = 0.1
 """How often the child reports ``wanted`` and its counters."""
+MEDIANS_EVERY_S = 1.0
+"""How often those counters' per-frame medians are recomputed."""
 
 
 @dataclass(frozen=True)
@@ -87,17 +89,20 @@ class _ChildStats:
     encode_ms: list[float] = field(default_factory=list)
     encode_cpu_ms: list[float] = field(default_factory=list)
 
-    def snapshot(self, sinks: list[Any], sink_errors: dict[str, int], last: dict[str, str]) -> dict[str, Any]:
+    def snapshot(self, sinks: list[Any], sink_errors: dict[str, int], last: dict[str, str],
+                 medians: dict[str, float | None]) -> dict[str, Any]:
+        return {"frames": self.frames, "errors": self.errors, "last_error": self.last_error, **medians,
+                "sinks": {s.name: {**s.stats(), "errors": sink_errors[s.name], "last_error": last.get(s.name, "")}
+                          for s in sinks},
+                "pid": os.getpid()}
+
+    def medians(self) -> dict[str, float | None]:
         import statistics
 
         def med(v: list[float]) -> float | None:
             return round(float(statistics.median(v[-2000:])), 3) if v else None
 
-        return {"frames": self.frames, "errors": self.errors, "last_error": self.last_error,
-                "encode_ms_median": med(self.encode_ms), "encode_cpu_ms_median": med(self.encode_cpu_ms),
-                "sinks": {s.name: {**s.stats(), "errors": sink_errors[s.name], "last_error": last.get(s.name, "")}
-                          for s in sinks},
-                "pid": os.getpid()}
+        return {"encode_ms_median": med(self.encode_ms), "encode_cpu_ms_median": med(self.encode_cpu_ms)}
 
 
 def _open_sinks(spec: ProcessSpec) -> list[Any]:
@@ -136,12 +141,15 @@ def serve(rx: Connection, tx: Connection) -> None:
     fox = next((s for s in sinks if s.name == "foxglove"), None)
     tx.send(("ready", {"pid": os.getpid(), "foxglove": None if fox is None else {"host": fox.host, "port": fox.port}}))
     stats, sink_errors, last = _ChildStats(), {s.name: 0 for s in sinks}, {}
-    next_status = 0.0
+    next_status = next_medians = 0.0
+    medians = stats.medians()
     try:
         while True:
             now = time.monotonic()
             if now >= next_status:
-                tx.send(("status", fox is not None and fox.wanted(), stats.snapshot(sinks, sink_errors, last)))
+                if now >= next_medians:  # sorting 2000 timings: once a second, not with every status
+                    medians, next_medians = stats.medians(), now + MEDIANS_EVERY_S
+                tx.send(("status", fox is not None and fox.wanted(), stats.snapshot(sinks, sink_errors, last, medians)))
                 next_status = now + STATUS_EVERY_S
             if not rx.poll(STATUS_EVERY_S):
                 continue
@@ -180,7 +188,7 @@ def serve(rx: Connection, tx: Connection) -> None:
                 sink_errors[sink.name] += 1
                 last[sink.name] = f"closing: {type(exc).__name__}: {exc}"
         try:
-            tx.send(("done", stats.snapshot(sinks, sink_errors, last)))
+            tx.send(("done", stats.snapshot(sinks, sink_errors, last, stats.medians())))
         except OSError:
             pass  # the frame process is gone: nobody to tell
 
@@ -254,7 +262,8 @@ class BridgeProcess:
         while True:
             try:
                 msg = self._rx.recv()
-            except (EOFError, OSError):
+            except (EOFError, OSError):  # the child has exited: no Foxglove client can be subscribed any more
+                self.wanted_now = False
                 return
             if msg[0] == "status":
                 self.wanted_now, self.status = bool(msg[1]), msg[2]
