@@ -149,7 +149,11 @@ def serve(rx: Connection, tx: Connection) -> None:
             if now >= next_status:
                 if now >= next_medians:  # sorting 2000 timings: once a second, not with every status
                     medians, next_medians = stats.medians(), now + MEDIANS_EVERY_S
-                tx.send(("status", fox is not None and fox.wanted(), stats.snapshot(sinks, sink_errors, last, medians)))
+                try:
+                    tx.send(("status", fox is not None and fox.wanted(),
+                             stats.snapshot(sinks, sink_errors, last, medians)))
+                except OSError:  # the frame process died: close what we have
+                    break
                 next_status = now + STATUS_EVERY_S
             if not rx.poll(STATUS_EVERY_S):
                 continue
