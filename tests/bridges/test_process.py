@@ -11,12 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from bridges_util import make_result, read_mcap
 from clearway.config import Config
+
+from support.bridges import make_result, read_mcap
 
 pytest.importorskip("mcap_ros2")
 
-TESTS = Path(__file__).parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/ (holds support/)
 
 
 def _gone(pid: int) -> bool:
@@ -102,7 +103,7 @@ def test_the_worker_exits_when_its_process_closes_it(tmp_path):
 _SCRIPT = """
 import sys, time
 sys.path.insert(0, {tests!r})
-from bridges_util import make_result
+from support.bridges import make_result
 from clearway.config import Config
 from clearway.bridges.stage import build
 stage = build(Config.model_validate({{"bridges": {{"mcap": {path!r}}}, "pipeline": {{"stale_after_s": 60.0}}}}))
