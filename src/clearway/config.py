@@ -281,7 +281,26 @@ class ReasoningConfig(_Section):
     nearfield_rows: tuple[float, float] = Field(
         (0.35, 0.65), description="band of image rows (fractions of the height) that the near-field check looks at")
 
-    @field_validator("nearfield_rows")
+    floor: bool = Field(False, description="block the path when the reference patch at the bottom of the image is "
+                        "not floor (appearance-based floor check, reasoning/floor.py; no model, no depth)")
+    floor_rows: tuple[float, float] = Field(
+        (0.8, 1.0), description="rows of the floor reference patches (fractions of the height, 0 = top)")
+    floor_horizon_y: float = Field(
+        0.5, gt=0, lt=1, description="horizon row as a fraction of the height (0.5 = a level camera); a patch whose "
+                                     "appearance reaches above it is not floor")
+    floor_max_vertical: float = Field(
+        0.5, gt=0, le=1, description="a patch with more than this share of its edge energy from near-vertical edges "
+                                     "is not floor (0.25 = isotropic texture)")
+    floor_min_gradient: float = Field(
+        1.0, ge=0, description="patches with a mean gradient under this (|d/dx| + |d/dy|, grey levels per pixel) "
+                               "skip the texture test")
+    floor_bins: int = Field(32, ge=4, le=256, description="histogram bins per channel (hue, intensity)")
+    floor_rare: float = Field(
+        0.01, gt=0, lt=1, description="a hue or intensity bin with under this share of the patch's pixels is not floor")
+    floor_min_saturation: int = Field(
+        30, ge=0, le=255, description="hue counts only where saturation and value are at least this (0-255)")
+
+    @field_validator("nearfield_rows", "floor_rows")
     @classmethod
     def _band(cls, value: tuple[float, float]) -> tuple[float, float]:
         if not 0 <= value[0] < value[1] <= 1:

@@ -3,7 +3,9 @@
 Target: the reasoning step - zones, tiers and the decision for 20 objects,
 ground check excluded - under 0.2 ms median per frame. The baseline row is the same
 step for an empty frame, measured in the same call; the ground checks on a 640x480
-nearness map are reported alongside (no target).
+nearness map are reported alongside (no target), and so is the appearance-based floor check
+(:mod:`.floor`) on a QVGA (320x180, the mcu preset's frame) textured image, against the reasoning
+step of the same call.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from ..config import ReasoningConfig
 from ..timing import BenchRow, measure
 from ..types import Decision, DepthMap, Detections, HazardWarning
 from .engine import decide
+from .floor import floor_check
 from .hazard import ground_plane_check, seed_ground_check
 from .zones import classify
 
@@ -58,4 +61,16 @@ def run(quick: bool = False) -> list[BenchRow]:
     plane = measure(lambda: ground_plane_check(depth.nearness), runs=runs // 4, warmup=warmup // 4)
     rows.append(BenchRow("reasoning.ground plane 640x480", plane, baseline="reasoning.ground seed 640x480",
                          ratio=seed_stats.median / plane.median, note="ground-plane consistency variant"))
+    rng = np.random.default_rng(1)
+    img = cv2_blur(rng.integers(0, 256, (180, 320, 3), dtype=np.uint8))
+    floor = measure(lambda: floor_check(img), runs=runs // 4, warmup=warmup // 4)
+    rows.append(BenchRow("reasoning.floor 320x180", floor, baseline="reasoning.step 20 objects",
+                         ratio=full.median / floor.median, note="appearance-based floor check, 3 zones (mcu preset)"))
     return rows
+
+
+def cv2_blur(img: np.ndarray) -> np.ndarray:
+    """A smoothed noise image: texture at several scales, like a camera frame's."""
+    import cv2
+
+    return cv2.GaussianBlur(img, (0, 0), 1.5)

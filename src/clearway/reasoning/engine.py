@@ -33,7 +33,8 @@ the reasons of lower rules that also fired are kept as ``"also: ..."``):
 ====  =====================  ===========================================  =============  ===========
 
 Proposals are looked at in the order ``nearfield`` (dense metric depth, :mod:`.nearfield`),
-``forward_path``, ``grid_direction``, then any other key. Side choice (rule 4): each object's risk is
+``floor`` (the appearance-based floor check, :mod:`.floor`), ``forward_path``, ``grid_direction``,
+then any other key. Side choice (rule 4): each object's risk is
 ``proximity ** weight_distance * class_weight ** weight_class * confidence ** weight_confidence``
 and a side's risk is the sum over its objects; the side with the lower risk is
 recommended. On a tie the grid direction's turn is followed when it proposes one,
@@ -52,7 +53,7 @@ from .hazard import GroundCheck
 from .messages import Messages, metres
 from .zones import CENTER, LEFT, MEDIUM, NEAR, RIGHT, UNKNOWN, SceneObjects
 
-PROPOSAL_ORDER = ("nearfield", "forward_path", "grid_direction")
+PROPOSAL_ORDER = ("nearfield", "floor", "forward_path", "grid_direction")
 _TURNS = (Action.TURN_LEFT, Action.TURN_RIGHT)
 _SOFT = (Action.CAUTION, Action.SLIGHT_LEFT, Action.SLIGHT_RIGHT)
 _DEFAULT_MESSAGES: dict[tuple, Messages] = {}

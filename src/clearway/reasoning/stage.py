@@ -7,6 +7,7 @@ from dataclasses import replace
 from ..pipeline import timer
 from ..types import Decision, FrameResult
 from .engine import DecisionStabiliser, decide
+from .floor import floor_check
 from .hazard import GroundCheck, ground_check
 from .messages import Messages
 from .nearfield import nearfield_check
@@ -18,7 +19,9 @@ class ReasoningStage:
     decision goes to ``result.extras["raw_decision"]`` when it differs); writes ``zone``, ``tier`` and
     ``nearness`` into ``detections.data``, the ground check into ``result.extras["ground"]`` and,
     with ``reasoning.nearfield``, the near-field check into ``result.extras["nearfield"]`` and its
-    proposal into ``result.proposals["nearfield"]``."""
+    proposal into ``result.proposals["nearfield"]``; with ``reasoning.floor``, the appearance-based floor
+    check of the frame's image into ``result.extras["floor"]`` and its proposal into
+    ``result.proposals["floor"]``."""
 
     name = "reasoning"
 
@@ -71,7 +74,8 @@ class ReasoningStage:
     def __call__(self, result: FrameResult) -> None:
         cfg = self.config
         has_input = (result.detections is not None or result.depth is not None or result.grid is not None
-                     or result.obstacle_map is not None or bool(result.proposals) or bool(result.warnings))
+                     or result.obstacle_map is not None or bool(result.proposals) or bool(result.warnings)
+                     or cfg.floor)
         if not has_input:
             self._settle(result, Decision.safe_stop("no perception input on this frame", rule="no_input"))
             return
@@ -89,6 +93,15 @@ class ReasoningStage:
             result.extras["nearfield"] = near.to_dict()
             if self._near_confirmed(near.blocked, result.frame.timestamp):
                 result.proposals["nearfield"] = near.proposal()
+        if cfg.floor:
+            with timer(result, "reasoning.floor"):
+                floor = floor_check(result.frame.image, cfg.floor_rows, cfg.floor_horizon_y, cfg.floor_max_vertical,
+                                    cfg.floor_min_gradient, cfg.floor_bins, cfg.floor_rare, cfg.floor_min_saturation,
+                                    zone_left=cfg.zone_left, zone_right=cfg.zone_right)
+            result.extras["floor"] = floor.to_dict()
+            proposal = floor.proposal()
+            if proposal is not None:
+                result.proposals["floor"] = proposal
         with timer(result, "reasoning.zones"):
             objects = classify(result.detections, result.depth, result.frame.width, cfg, result.frame.height)
         if result.detections is not None and len(result.detections):
