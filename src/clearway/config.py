@@ -533,7 +533,9 @@ class StageSpec(_Section):
 
 class PipelineConfig(_Section):
     concurrent: bool = Field(True, description="run detection and depth concurrently")
-    stale_after_s: float = Field(1.0, gt=0, description="safe stop when perception is older than this")
+    # 0.5 s: the watchdog's STOP reaches the link stale_after_s + one frame + its 50 ms tick after a stall,
+    # so every preset's controller hears it within 1 s (docs/reliability.md)
+    stale_after_s: float = Field(0.5, gt=0, description="safe stop when perception is older than this, s")
     max_frames: int | None = Field(None, ge=1, description="stop the run after this many processed frames")
     allow_blind: bool = Field(
         False, description="start even when the perception stages cannot see obstacles (e.g. a face-only "

@@ -12,7 +12,7 @@ def test_short_fault_soak_sends_stop_within_1s_of_every_fault(tmp_path, monkeypa
     monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))
     video = shared_path("data", "video", "shakib75bd_test_video2.mp4")
     res = run_soak(str(video), preset="pi", minutes=0.4, out_dir=tmp_path, faults=True, fault_every_s=4.0,
-                   stall_s=1.5, error_s=0.6, sample_s=2.0, overrides=["pipeline.stale_after_s=0.4"], progress=False)
+                   stall_s=1.5, error_s=0.6, sample_s=2.0, progress=False)  # the preset's own stale_after_s
     assert res["error"] is None and res["frames"] > 20
     kinds = [f["kind"] for f in res["faults"]]
     assert kinds[:4] == ["stall", "model_error", "disk_full", "disk_full_stall"]

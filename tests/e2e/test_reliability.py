@@ -123,3 +123,13 @@ def test_eval_faults_probes_and_table(tmp_path):
 def test_eval_faults_cli_refuses_a_wrong_folder(tmp_path):
     res = CliRunner().invoke(cli, ["eval", "faults", str(tmp_path)])
     assert res.exit_code == 2 and "not the shared data folder" in res.output
+
+
+@pytest.mark.parametrize("preset", ["desktop", "pi", "mcu", "glasses", "vehicle", "vehicle-quality"])
+def test_every_preset_stops_within_1s_of_a_stall(preset):
+    """Issue #15: only the pi preset set stale_after_s = 0.5; the others kept 1.0 s, where the STOP
+    came 1.03-1.30 s after a stall. The watchdog's STOP now comes stale_after_s + its 50 ms tick
+    after the newest frame was captured (tests/test_io_run.py), so 0.5 s leaves room for scheduling."""
+    from clearway.config import load_config
+
+    assert load_config(preset=preset).pipeline.stale_after_s <= 0.5

@@ -49,8 +49,10 @@ def test_e2e_cli_yolov8n_standin_on_shared_video(tmp_path):
     conf = tmp_path / "standins.toml"
     conf.write_text(standin_toml(model))
     out_mp4, out_jsonl = tmp_path / "out.mp4", tmp_path / "out.jsonl"
+    # the records of a normal run: a real detector frame can take longer than the 0.5 s watchdog limit on a
+    # loaded 2-core machine, which is a fail-safe (covered by the watchdog tests), so the limit is lifted here
     res = cli(video, "--config", conf, "--set", "source.skip=3", "--max-frames", 12, "--grid", "6x8",
-              "--video", out_mp4, "--jsonl", out_jsonl, "--no-progress")
+              "--set", "pipeline.stale_after_s=5", "--video", out_mp4, "--jsonl", out_jsonl, "--no-progress")
     assert res.exit_code == 0, res.output
     assert "frames processed 12" in res.output and "decisions:" in res.output and "detector" in res.output
     assert video_info(out_mp4) == (12, (640, 360))
@@ -256,3 +258,43 @@ def test_python_api_parity(tmp_path):
     frames = [r for r in records(tmp_path / "o.jsonl") if r["kind"] == "frame"]
     assert [r["size"] for r in frames] == [[80, 60]] * 6
     assert np.isfinite(summary.fps)
+
+
+class _StallingCamera:
+    """A live camera that stalls once after ``stall_at`` frames and records when the stall began."""
+
+    def __init__(self, stall_at: int, stall_s: float):
+        self.n, self.stall_at, self.stall_s, self.stalled_at = 0, stall_at, stall_s, None
+
+    def read(self):
+        if self.n == self.stall_at:
+            self.stalled_at = time.monotonic()
+            time.sleep(self.stall_s)
+        time.sleep(0.01)
+        self.n += 1
+        from test_io_sources import synthetic
+
+        return True, synthetic(self.n)
+
+    def release(self):
+        pass
+
+
+def test_watchdog_stop_after_a_stall_does_not_wait_for_the_frame_in_flight():
+    """Issue #15: the watchdog's STOP came stale_after_s + one frame after a stall (1.03-1.30 s with
+    1.0 s): the frame in flight, captured before the stall, refreshed it. The age that counts is the
+    age of the newest frame in the pipeline (capture time for live sources), so a slow pipeline
+    (0.4 s a frame here) still stops within stale_after_s + the watchdog tick."""
+    cfg = load_config()
+    cam = _StallingCamera(stall_at=20, stall_s=2.5)
+    src = Source(lambda: cam, live=True, name="stall", target_width=None)
+    fired = []
+    pipe = Pipeline([Sleepy(0.4)], [build_grid(cfg)], [build_decide(cfg)], [])
+    Runner(src, pipe, stale_after_s=0.6, max_frames=6, handle_signals=False,
+           on_fail_safe=lambda d: fired.append(time.monotonic())).run()
+    src.close()
+    pipe.close()
+    assert cam.stalled_at is not None
+    after = [t - cam.stalled_at for t in fired if t > cam.stalled_at]
+    # before: the first STOP 1.0-1.45 s after the stall (two 0.4 s frames captured before it, then 0.6 s)
+    assert after and after[0] <= 0.6 + 0.2, after

@@ -248,7 +248,8 @@ def run_soak(video: str, *, preset: str = "pi", minutes: float = 30.0, out_dir: 
     cfg = load_config(preset=preset, overrides=sets)
     reader = LoopingReader(video)
     src = Source(lambda: reader, live=False, name=Path(video).name, target_width=cfg.source.target_width,
-                 skip=cfg.source.skip, grayscale=cfg.source.grayscale, fps=reader.fps, frame_count=0,
+                 skip=cfg.source.skip, grayscale=cfg.source.grayscale, stereo_layout=cfg.source.stereo_layout,
+                 fps=reader.fps, frame_count=0,
                  prefetch=0 if faults else cfg.source.prefetch)
     pipe = Pipeline.from_config(cfg)
     outputs = next(s for s in pipe.groups["outputs"] if isinstance(s, OutputsStage))

@@ -5,8 +5,11 @@ Fail-safe behaviour:
 * a stage that raises on one frame gives that frame an error record (the pipeline
   catches it) and the loop goes on;
 * a **watchdog** thread switches guidance to :meth:`Decision.safe_stop` (rule
-  ``"perception_lost"``) when no fresh result arrived for ``pipeline.stale_after_s``
-  seconds (source stall, model hang). It first sends an all-blocked STOP grid message
+  ``"perception_lost"``) when the newest frame in the pipeline is older than
+  ``pipeline.stale_after_s`` seconds (source stall, model hang): its capture time for live
+  sources, the time it entered the pipeline for files. So a stall is caught
+  ``stale_after_s`` after the last frame was captured, not one frame later when the frame
+  in flight comes out. It first sends an all-blocked STOP grid message
   (``FAIL_SAFE`` flag) on the UDP/serial link and repeats it every
   ``min(stale_after_s, REPEAT_S)`` seconds while stale (each repeat with a new message
   counter), then logs a ``fail_safe`` record, hands the safe stop to the pipeline's
@@ -111,7 +114,7 @@ class Runner:
         on_fail_safe: called with the safe-stop :class:`Decision` when the watchdog fires.
     """
 
-    def __init__(self, source: Source, pipeline: Any, *, stale_after_s: float = 1.0, max_frames: int | None = None,
+    def __init__(self, source: Source, pipeline: Any, *, stale_after_s: float = 0.5, max_frames: int | None = None,
                  progress: bool = False, on_result: Callable[[FrameResult], None] | None = None,
                  on_fail_safe: Callable[[Decision], None] | None = None, handle_signals: bool = True):
         self.source = source
@@ -128,6 +131,7 @@ class Runner:
         self._stopped_by = "end"
         self._lock = threading.Lock()
         self._last_fresh = time.monotonic()
+        self._newest = self._last_fresh  # capture (live) / start (file) time of the newest frame in the pipeline
         self._last_frame = -1
         self._stale_since: float | None = None
         self._fail_safe_events = 0
@@ -177,7 +181,7 @@ class Runner:
     def _watch(self, next_repeat: float, repeat: float) -> float:
         now = time.monotonic()
         with self._lock:
-            age = now - self._last_fresh
+            age = now - self._newest
             if age <= self.stale_after_s:
                 return next_repeat
             first = self._stale_since is None
@@ -187,7 +191,7 @@ class Runner:
             elif now < next_repeat:
                 return next_repeat
             last_frame = self._last_frame
-        decision = Decision.safe_stop(f"perception lost: no fresh result for {age:.2f} s", rule="perception_lost")
+        decision = Decision.safe_stop(f"perception lost: no fresh frame for {age:.2f} s", rule="perception_lost")
         if self.outputs is not None:  # the link first: nothing below may delay the STOP
             self.outputs.send_safe_stop(decision, max(last_frame, 0))
         if first:
@@ -252,7 +256,7 @@ class Runner:
         decisions: collections.Counter[str] = collections.Counter()
         frames = failed = source_errors = 0
         t0 = time.monotonic()
-        self._last_fresh = t0
+        self._last_fresh = self._newest = t0
         watchdog = threading.Thread(target=self._watchdog, name="clearway-watchdog", daemon=True)
         watchdog.start()
         iterator = src.frames()
@@ -267,7 +271,10 @@ class Runner:
                     self._event("source_error", frame=src.stats.read, message=f"{type(exc).__name__}: {exc}")
                     self._stopped_by = "source_error"
                     break
-                result = self.pipeline.process(frame)  # the freshness stage feeds the watchdog
+                now = time.monotonic()
+                with self._lock:  # the watchdog ages the newest frame: a live one from its capture
+                    self._newest = min(frame.timestamp, now) if src.live else now
+                result = self.pipeline.process(frame)  # the freshness stage marks the result fresh
                 frames += 1
                 failed += bool(result.errors)
                 if result.decision is not None:
