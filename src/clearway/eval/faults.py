@@ -351,8 +351,8 @@ class Probes:
                               "--set", "detector.family=fomo", "--no-progress"], "cannot see obstacles")
 
     def mcu_walk(self) -> ProbeResult:
-        """The mcu preset (now FastestDet) on the labelled walk: it must see obstacle classes."""
-        return self._walk_probe("mcu", "mcu preset (FastestDet, QVGA) on the labelled walk")
+        """The mcu preset (FastestDet + the floor check) on the labelled walk: no FORWARD at a wall."""
+        return self._walk_probe("mcu", "mcu preset (FastestDet + floor check, QVGA) on the labelled walk")
 
     def pi_walk(self) -> ProbeResult:
         """The pi preset on the labelled walk: how often FORWARD where the walker's centre is blocked."""
