@@ -127,7 +127,7 @@ def test_eval_faults_cli_refuses_a_wrong_folder(tmp_path):
 
 @pytest.mark.parametrize("preset", ["desktop", "pi", "mcu", "glasses", "vehicle", "vehicle-quality"])
 def test_every_preset_stops_within_1s_of_a_stall(preset):
-    """Issue #15: only the pi preset set stale_after_s = 0.5; the others kept 1.0 s, where the STOP
+    """Only the pi preset set stale_after_s = 0.5 (docs/reliability.md); the others kept 1.0 s, where the STOP
     came 1.03-1.30 s after a stall. The watchdog's STOP now comes stale_after_s + its 50 ms tick
     after the newest frame was captured (tests/test_io_run.py), so 0.5 s leaves room for scheduling."""
     from clearway.config import load_config

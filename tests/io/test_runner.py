@@ -19,7 +19,7 @@ from clearway.pipeline import Pipeline
 from clearway.types import Action
 
 from support.fake_stages import Failing, FakeLive, FakeSource, Sleepy, build_decide, build_grid, standin_toml
-from support.media import video_info, write_avi
+from support.media import synthetic, video_info, write_avi
 from support.paths import TESTS, shared_path
 
 VIDEO = ("data", "video", "shakib75bd_test_video2.mp4")
@@ -272,8 +272,6 @@ class _StallingCamera:
             time.sleep(self.stall_s)
         time.sleep(0.01)
         self.n += 1
-        from test_io_sources import synthetic
-
         return True, synthetic(self.n)
 
     def release(self):
@@ -281,8 +279,8 @@ class _StallingCamera:
 
 
 def test_watchdog_stop_after_a_stall_does_not_wait_for_the_frame_in_flight():
-    """Issue #15: the watchdog's STOP came stale_after_s + one frame after a stall (1.03-1.30 s with
-    1.0 s): the frame in flight, captured before the stall, refreshed it. The age that counts is the
+    """The watchdog's STOP used to come stale_after_s + one frame after a stall (1.03-1.30 s with 1.0 s,
+    docs/reliability.md): the frame in flight, captured before the stall, refreshed it. The age that counts is the
     age of the newest frame in the pipeline (capture time for live sources), so a slow pipeline
     (0.4 s a frame here) still stops within stale_after_s + the watchdog tick."""
     cfg = load_config()

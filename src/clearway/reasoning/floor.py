@@ -1,5 +1,5 @@
 """Appearance-based floor check: walls, doors and other unnamed obstacles without a model or depth
-(issue #15, the mcu tier).
+(the mcu tier; docs/guidance.md).
 
 After Ulrich & Nourbakhsh, "Appearance-Based Obstacle Detection with Monocular Color Vision"
 (AAAI 2000): the floor just ahead of the camera, a *reference patch* at the bottom of the image, is

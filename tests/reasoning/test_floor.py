@@ -1,4 +1,4 @@
-"""The appearance-based floor check (reasoning/floor.py) and the mcu preset that uses it (issue #15)."""
+"""The appearance-based floor check (reasoning/floor.py) and the mcu preset that uses it (docs/guidance.md)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from clearway.pipeline import Pipeline
 from clearway.reasoning.floor import floor_check, free_height, obstacle_mask
 from clearway.types import Action, Frame
 
-from conftest import shared_path
+from support.paths import shared_path
 
 WALK = ("data", "video", "shakib75bd_test_video2.mp4")
 
@@ -139,7 +139,7 @@ def test_walls_and_doors_of_the_walk_are_not_floor_and_its_paths_are():
 
 
 def test_mcu_preset_no_longer_says_forward_facing_the_shed_wall():
-    """Defect (issue #15 item 5, the fault table's mcu row): the mcu preset said FORWARD at frames
+    """Defect (the fault table's mcu row, docs/reliability.md): the mcu preset said FORWARD at frames
     340, 350 and 530-560 of the walk, facing a corrugated wall 0.5-1 m away (no COCO class)."""
     frames = walk_frames(range(525, 561))
     cfg = load_config(preset="mcu")
