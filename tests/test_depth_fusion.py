@@ -8,18 +8,38 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from clearway.depth.forward_path import (
-    CAUTION_FORWARD,
-    SAFE_FORWARD,
-    STOP_TURN,
-    classify,
-    decide_forward,
-    nav_region,
-    obstacle_density,
-)
-from clearway.depth.fusion import depth_likelihood, dilate_boxes, fuse, rasterize_detections
+from clearway.config import FusionConfig
+from clearway.depth import forward_path, fusion
+from clearway.depth.forward_path import CAUTION_FORWARD, SAFE_FORWARD, STOP_TURN, nav_region, obstacle_density
+from clearway.depth.fusion import dilate_boxes
 from clearway.errors import InputError
 from clearway.types import Action
+
+# the pure functions take every threshold explicitly; these tests use the config's defaults (the seed's values)
+F = FusionConfig()
+TAUS = {"tau_nav": F.tau_nav, "tau_conf": F.tau_conf}
+
+
+def fuse(nearness, sigma, det_map, **kw):
+    return fusion.fuse(nearness, sigma, det_map, **{"tau_u": F.tau_u, "clip": (F.clip_low, F.clip_high),
+                                                    "clip_mode": F.clip_mode, "blur": F.blur,
+                                                    "half_resolution": F.half_resolution, **kw})
+
+
+def depth_likelihood(nearness, clip=(F.clip_low, F.clip_high), mode=F.clip_mode):
+    return fusion.depth_likelihood(nearness, clip, mode)
+
+
+def rasterize_detections(xyxy, shape_hw, **kw):
+    return fusion.rasterize_detections(xyxy, shape_hw, **{"dilate": F.dilate, **kw})
+
+
+def classify(rho, sigma_avg):
+    return forward_path.classify(rho, sigma_avg, F.tau_nav, F.tau_conf)
+
+
+def decide_forward(obstacle_map, sigma=None, **kw):
+    return forward_path.decide_forward(obstacle_map, sigma, **{**TAUS, **kw})
 
 # --------------------------------------------------------------------------- Alg. 3
 

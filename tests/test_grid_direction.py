@@ -3,9 +3,18 @@
 import numpy as np
 import pytest
 
+from clearway.config import GridConfig
 from clearway.errors import InputError
-from clearway.grid.direction import decide_direction
+from clearway.grid import direction
 from clearway.types import Action, ObstacleGrid, Severity
+
+G = GridConfig()  # the rule's thresholds live in the config; these tests use its defaults
+
+
+def decide_direction(g, **kw):
+    return direction.decide_direction(g, **{"near_rows": G.direction_rows, "corridor": G.direction_corridor,
+                                            "forward_cost": G.direction_forward_cost,
+                                            "stop_cost": G.direction_stop_cost, **kw})
 
 
 def grid(*cells, rows=6, cols=8):

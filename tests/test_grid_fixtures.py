@@ -23,7 +23,7 @@ def test_coco_ground_truth_boxes_match_reference():
         b = np.array(boxes[image_id], np.float32).reshape(-1, 4)
         size = (im["width"], im["height"])
         for rows, cols in [(6, 8), (3, 4), (6, 6), (9, 12)]:
-            got = project_boxes(b, size, rows, cols)
+            got = project_boxes(b, size, rows, cols, 0.0)
             assert (got == np.array(reference_project(b, size, rows, cols))).all(), (im["file_name"], rows, cols)
             checked += 1
     assert checked == 4 * len(images) == 160

@@ -5,17 +5,25 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from clearway.config import GridConfig
 from clearway.errors import InputError
-from clearway.grid import (
-    block_reduce,
-    boxes_mask,
-    boxes_nearest,
-    cell_nearest,
-    project_boxes,
-    project_dense,
-    project_score_map,
-)
+from clearway.grid import block_reduce, boxes_mask, boxes_nearest, cell_nearest, projection
 from clearway.grid.projection import cell_edges
+
+G = GridConfig()  # the projections take every setting explicitly; these tests use the config's defaults
+
+
+def project_boxes(xyxy, image_size, rows=G.rows, cols=G.cols, min_overlap=G.min_overlap):
+    return projection.project_boxes(xyxy, image_size, rows, cols, min_overlap)
+
+
+def project_score_map(score_map, rows=G.rows, cols=G.cols, threshold=G.score_threshold, reduce=G.score_reduce):
+    return projection.project_score_map(score_map, rows, cols, threshold, reduce)
+
+
+def project_dense(obstacle_map, rows=G.rows, cols=G.cols, threshold=G.dense_threshold, mode=G.dense_mode,
+                  share=G.dense_share, valid=None):
+    return projection.project_dense(obstacle_map, rows, cols, threshold, mode, share, valid)
 
 
 def ref_boxes(boxes, size, rows, cols, min_overlap=0.0):

@@ -77,7 +77,7 @@ def test_bad_smoother_inputs():
     with pytest.raises(InputError, match="method"):
         TemporalSmoother(6, 8, 9, method="shift")
     with pytest.raises(InputError, match="shape"):
-        TemporalSmoother(6, 8).update(np.zeros((8, 6), bool))
+        TemporalSmoother(6, 8, 5).update(np.zeros((8, 6), bool))
 
 
 def noisy_sequence(seed, frames=142, p_miss=0.25, p_false=0.15):

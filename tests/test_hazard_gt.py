@@ -11,9 +11,20 @@ import cv2
 import numpy as np
 import pytest
 
-from clearway.reasoning import ground_plane_check, metric_to_nearness, seed_ground_check
+from clearway.config import ReasoningConfig
+from clearway.reasoning import hazard, metric_to_nearness
 
 from conftest import shared_path
+
+R = ReasoningConfig()  # the checks' thresholds live in the config; the defaults are measured here
+
+
+def seed_ground_check(nearness, threshold=R.hazard_threshold):
+    return hazard.seed_ground_check(nearness, threshold, R.hazard_stride)
+
+
+def ground_plane_check(nearness):
+    return hazard.ground_plane_check(nearness, R.plane_threshold, R.hazard_stride)
 
 
 def _pfm(path):

@@ -11,10 +11,9 @@ from clearway.reasoning import (
     Messages,
     classify,
     decide,
-    ground_plane_check,
+    hazard,
     object_risk,
     sample_map,
-    seed_ground_check,
     tier_from_metres,
     tier_from_nearness,
     zone_of,
@@ -23,6 +22,15 @@ from clearway.reasoning.stage import build
 from clearway.reasoning.zones import SceneObjects
 
 W, H = 640, 480
+R = ReasoningConfig()  # the one home of the zone, tier and ground-check thresholds
+
+
+def seed_ground_check(nearness, threshold=R.hazard_threshold):
+    return hazard.seed_ground_check(nearness, threshold, R.hazard_stride)
+
+
+def ground_plane_check(nearness):
+    return hazard.ground_plane_check(nearness, R.plane_threshold, R.hazard_stride)
 NAMES = {0: "person", 1: "bicycle", 2: "car", 56: "chair"}
 
 
@@ -33,7 +41,7 @@ NAMES = {0: "person", 1: "bicycle", 2: "car", 56: "chair"}
     (0.6601, "right"), (1.0, "right"),
 ])
 def test_zone_table(cx, zone):
-    assert zone_of([cx])[0] == zone
+    assert zone_of([cx], R.zone_left, R.zone_right)[0] == zone  # the config's defaults are the seed's
 
 
 @pytest.mark.parametrize("n,tier", [
@@ -42,7 +50,7 @@ def test_zone_table(cx, zone):
 ])
 def test_nearness_tier_table_follows_section_3_5(n, tier):
     # Stage 4 of the seed says "Near (< 0.33)"; §3.5 (and 1 = near) says Near >= 0.67: §3.5 wins.
-    assert tier_from_nearness([n])[0] == tier
+    assert tier_from_nearness([n], R.near, R.far)[0] == tier
 
 
 @pytest.mark.parametrize("d,tier", [
@@ -50,7 +58,7 @@ def test_nearness_tier_table_follows_section_3_5(n, tier):
     (np.nan, "unknown"), (np.inf, "unknown"), (0.0, "unknown"), (-1.0, "unknown"),
 ])
 def test_metric_tier_table(d, tier):
-    assert tier_from_metres([d], 2.0, 5.0)[0] == tier
+    assert tier_from_metres([d], R.near_m, R.far_m)[0] == tier
 
 
 @given(st.floats(0, 1), st.floats(0.05, 0.45), st.floats(0.55, 0.95))

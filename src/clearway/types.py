@@ -11,8 +11,8 @@ Conventions used everywhere in clearway:
   and column 0 at the **left**.
 * Depth is carried two ways. *Nearness* is relative, in ``[0, 1]`` with
   ``1 = nearest``: it is the inverse-depth-like quantity the seeds threshold
-  (Near >= 0.67). *Metric depth* is distance along the optical axis in metres;
-  unknown pixels are ``NaN``.
+  (Near from ``reasoning.near`` up, :class:`~clearway.config.ReasoningConfig`). *Metric depth* is
+  distance along the optical axis in metres; unknown pixels are ``NaN``.
 * Distances are metres, times are seconds, timings are milliseconds.
 """
 

@@ -8,8 +8,9 @@
     CAUTION_FORWARD  if rho <  tau_nav and sigma_avg >= tau_conf   (eq. 3.8)
     STOP_TURN        if rho >= tau_nav
 
-with ``tau_nav = 0.4`` and ``tau_conf = 0.35``. ``x`` and ``y`` are integer pixel indices
-(column, row; row 0 at the top), so for ``W = 10`` the region holds columns 3..7.
+with the seed's ``tau_nav = 0.4`` and ``tau_conf = 0.35`` (config ``fusion.tau_nav``, ``fusion.tau_conf``).
+``x`` and ``y`` are integer pixel indices (column, row; row 0 at the top), so for ``W = 10`` the region
+holds columns 3..7.
 ``sigma_avg`` is the mean depth uncertainty over the same region ``R_nav`` (the seed does
 not say over which pixels; the region the decision is about is used). Labels map to
 :class:`~clearway.types.Action` FORWARD / CAUTION / STOP with rule ``"forward_path"``.
@@ -72,7 +73,7 @@ def obstacle_density(obstacle_map: np.ndarray, region: tuple[slice, slice] | Non
     return float(vals.mean())
 
 
-def classify(rho: float, sigma_avg: float, tau_nav: float = 0.4, tau_conf: float = 0.35) -> str:
+def classify(rho: float, sigma_avg: float, tau_nav: float, tau_conf: float) -> str:
     """Eq. 3.8 as a label."""
     if not (math.isfinite(rho) and math.isfinite(sigma_avg)):
         return STOP_TURN  # no usable measure: the conservative branch
@@ -81,8 +82,8 @@ def classify(rho: float, sigma_avg: float, tau_nav: float = 0.4, tau_conf: float
     return SAFE_FORWARD if sigma_avg < tau_conf else CAUTION_FORWARD
 
 
-def decide_forward(obstacle_map: np.ndarray, sigma: np.ndarray | None = None, *, tau_nav: float = 0.4,
-                   tau_conf: float = 0.35) -> ForwardPath:
+def decide_forward(obstacle_map: np.ndarray, sigma: np.ndarray | None = None, *, tau_nav: float,
+                   tau_conf: float) -> ForwardPath:
     """Eq. 3.6-3.8 on an ``H x W`` obstacle map ``L`` and its depth uncertainty ``sigma`` (None = 0)."""
     L = np.asarray(obstacle_map, np.float32)
     region = nav_region(L.shape) if L.ndim == 2 else None

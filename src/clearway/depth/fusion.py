@@ -68,7 +68,7 @@ def dilate_boxes(xyxy: np.ndarray, alpha: float, shape_hw: tuple[int, int] | Non
     return b
 
 
-def rasterize_detections(xyxy: np.ndarray, shape_hw: tuple[int, int], *, dilate: float = 0.0,
+def rasterize_detections(xyxy: np.ndarray, shape_hw: tuple[int, int], *, dilate: float,
                          confidence: np.ndarray | None = None) -> np.ndarray:
     """``L_det``: an ``H x W`` float32 map, 1 inside any box (or its confidence, if given), 0 outside.
 
@@ -90,8 +90,8 @@ def rasterize_detections(xyxy: np.ndarray, shape_hw: tuple[int, int], *, dilate:
     return out
 
 
-def depth_likelihood(nearness: np.ndarray, clip: tuple[float, float] = (0.4, 0.8),
-                     mode: Literal["clip", "rescale"] = "clip") -> np.ndarray:
+def depth_likelihood(nearness: np.ndarray, clip: tuple[float, float],
+                     mode: Literal["clip", "rescale"]) -> np.ndarray:
     """``L_depth`` from nearness (1 = near): clipped to ``[d_min, d_max]`` (seed), or rescaled to [0, 1]."""
     lo, hi = clip
     if not 0.0 <= lo < hi <= 1.0:
@@ -104,9 +104,9 @@ def depth_likelihood(nearness: np.ndarray, clip: tuple[float, float] = (0.4, 0.8
     raise InputError(f"unknown clip mode '{mode}' (expected 'clip' or 'rescale')")
 
 
-def fuse(nearness: np.ndarray, sigma: np.ndarray | None, det_map: np.ndarray, *, tau_u: float = 0.3,
-         clip: tuple[float, float] = (0.4, 0.8), clip_mode: Literal["clip", "rescale"] = "clip", blur: int = 5,
-         half_resolution: bool = False) -> FusionResult:
+def fuse(nearness: np.ndarray, sigma: np.ndarray | None, det_map: np.ndarray, *, tau_u: float,
+         clip: tuple[float, float], clip_mode: Literal["clip", "rescale"], blur: int,
+         half_resolution: bool) -> FusionResult:
     """Seed 003 Alg. 3 on frame-sized maps (see the module notes for the conventions).
 
     Args:

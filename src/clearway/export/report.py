@@ -78,7 +78,7 @@ def evaluate_model(model: str | Path, data: str | Path, split: str = "val", *, r
         key = str(p)
         gts[key] = GroundTruth(gxy, gcls, w, h)
         preds[key] = d
-        truth = project_boxes(gxy, (float(w), float(h)), rows, cols)
+        truth = project_boxes(gxy, (float(w), float(h)), rows, cols, 0.0)
         centre_cells = np.zeros((rows, cols), bool)
         for x1, y1, x2, y2 in gxy:
             r = min(rows - 1, int((y1 + y2) / 2 / h * rows))
@@ -86,10 +86,10 @@ def evaluate_model(model: str | Path, data: str | Path, split: str = "val", *, r
             centre_cells[r, c] = True
         cells_c.append(centre_cells)
         if family == "fomo":
-            pred_cells = project_score_map(det.score_map, rows, cols, conf_grid)
+            pred_cells = project_score_map(det.score_map, rows, cols, conf_grid, "max")
         else:
             keep = d.confidence >= conf_grid
-            pred_cells = project_boxes(d.xyxy[keep], (float(w), float(h)), rows, cols)
+            pred_cells = project_boxes(d.xyxy[keep], (float(w), float(h)), rows, cols, 0.0)
             d = d[keep]
         cells_p.append(pred_cells)
         cells_t.append(truth)

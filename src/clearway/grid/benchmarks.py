@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config import GridConfig
 from ..timing import BenchRow, measure
 from .projection import cell_edges, project_boxes, project_dense, project_score_map
 from .smoothing import TemporalSmoother
@@ -49,13 +50,14 @@ def sample_boxes(n: int = 20, size=(640, 480), seed: int = 0) -> np.ndarray:
 
 def run(quick: bool = False) -> list[BenchRow]:
     runs = 2000 if quick else 20000
-    size, rows, cols = (640, 480), 6, 8
+    gc = GridConfig()
+    size, rows, cols = (640, 480), gc.rows, gc.cols
     boxes = sample_boxes(20, size)
-    sm = TemporalSmoother(rows, cols, 5)
+    sm = TemporalSmoother(rows, cols, gc.smoothing_n)
     ref_sm = ReferenceSmoother(5)
 
     def fast() -> np.ndarray:
-        return sm.update(project_boxes(boxes, size, rows, cols))
+        return sm.update(project_boxes(boxes, size, rows, cols, gc.min_overlap))
 
     def slow():
         return ref_sm.update(reference_project(boxes, size, rows, cols))
@@ -66,18 +68,21 @@ def run(quick: bool = False) -> list[BenchRow]:
     rows_out = [BenchRow("grid.project+smooth 20 boxes 6x8", st, baseline="per-cell Python reference",
                          ratio=base.median / st.median, target_ms=TARGET_MS,
                          note=f"reference median {base.median * 1e3:.1f} us; seed Table II desktop 0.11 + ~0.01 ms")]
-    rows_out.append(BenchRow("grid.project 20 boxes 6x8", measure(lambda: project_boxes(boxes, size, rows, cols),
-                                                                   runs=runs, warmup=500)))
-    g = project_boxes(boxes, size, rows, cols)
+    rows_out.append(BenchRow("grid.project 20 boxes 6x8",
+                             measure(lambda: project_boxes(boxes, size, rows, cols, gc.min_overlap),
+                                     runs=runs, warmup=500)))
+    g = project_boxes(boxes, size, rows, cols, gc.min_overlap)
     rows_out.append(BenchRow("grid.smooth 6x8 N=5", measure(lambda: sm.update(g), runs=runs, warmup=500)))
     rows_out.append(BenchRow("grid.project 20 boxes 6x8 min_overlap=0.25",
                              measure(lambda: project_boxes(boxes, size, rows, cols, 0.25), runs=runs // 4, warmup=50)))
     fomo = np.random.default_rng(1).random((12, 12)).astype(np.float32)
     rows_out.append(BenchRow("grid.project score map 12x12 -> 6x8",
-                             measure(lambda: project_score_map(fomo, rows, cols), runs=runs // 4, warmup=50)))
+                             measure(lambda: project_score_map(fomo, rows, cols, gc.score_threshold, gc.score_reduce),
+                                     runs=runs // 4, warmup=50)))
     dense = np.random.default_rng(2).random((480, 640)).astype(np.float32)
     rows_out.append(BenchRow("grid.project dense 640x480 -> 6x8 (share)",
-                             measure(lambda: project_dense(dense, rows, cols), runs=50 if quick else 200, warmup=5)))
+                             measure(lambda: project_dense(dense, rows, cols, gc.dense_threshold, gc.dense_mode,
+                                                           gc.dense_share), runs=50 if quick else 200, warmup=5)))
     from ..types import ObstacleGrid
 
     og = ObstacleGrid(g)

@@ -31,8 +31,8 @@ def _fmt_cols(a: int, b: int) -> str:
     return f"col {a}" if a == b else f"cols {a}-{b}"
 
 
-def decide_direction(grid: ObstacleGrid | np.ndarray, near_rows: int | None = None, corridor: int | None = None,
-                     forward_cost: float = 0.2, stop_cost: float = 0.5) -> Decision:
+def decide_direction(grid: ObstacleGrid | np.ndarray, near_rows: int | None, corridor: int | None,
+                     forward_cost: float, stop_cost: float) -> Decision:
     """FORWARD / TURN_LEFT / TURN_RIGHT / STOP from a (smoothed) grid by free-corridor analysis."""
     nearest = grid.nearest_m if isinstance(grid, ObstacleGrid) else None
     occ = np.asarray(grid.occupancy if isinstance(grid, ObstacleGrid) else grid, bool)

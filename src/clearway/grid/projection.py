@@ -152,8 +152,8 @@ def _valid_boxes(b: np.ndarray, w: float, h: float, rows: int, cols: int):
     return b, c, r
 
 
-def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int = 6, cols: int = 8,
-                  min_overlap: float = 0.0) -> np.ndarray:
+def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int, cols: int,
+                  min_overlap: float) -> np.ndarray:
     """Obstacle matrix of boxes: ``rows x cols`` bool, True where a box overlaps the cell.
 
     Args:
@@ -280,8 +280,8 @@ def block_reduce(a: np.ndarray, rows: int, cols: int, how: str) -> np.ndarray:
     return _reduce_axis0(_reduce_axis0(a, rows, ufunc, ident).T, cols, ufunc, ident).T
 
 
-def project_score_map(score_map: np.ndarray, rows: int = 6, cols: int = 8, threshold: float = 0.5,
-                      reduce: str = "max") -> np.ndarray:
+def project_score_map(score_map: np.ndarray, rows: int, cols: int, threshold: float,
+                      reduce: str) -> np.ndarray:
     """Obstacle matrix of a dense score map (FOMO-style, any ``h x w`` covering the frame).
 
     A cell is 1 when the ``max`` (or area-weighted ``mean``) of the scores inside it is
@@ -294,8 +294,8 @@ def project_score_map(score_map: np.ndarray, rows: int = 6, cols: int = 8, thres
     return block_reduce(a, rows, cols, reduce) >= threshold
 
 
-def project_dense(obstacle_map: np.ndarray, rows: int = 6, cols: int = 8, threshold: float = 0.5,
-                  mode: str = "share", share: float = 0.1, valid: np.ndarray | None = None) -> np.ndarray:
+def project_dense(obstacle_map: np.ndarray, rows: int, cols: int, threshold: float,
+                  mode: str, share: float, valid: np.ndarray | None = None) -> np.ndarray:
     """Obstacle matrix of a dense obstacle-likelihood or nearness map (values in ``[0, 1]``).
 
     ``mode="share"``: cell = 1 when the area share of pixels ``>= threshold`` is positive and

@@ -27,7 +27,7 @@ def threshold(length: int) -> int:
 class TemporalSmoother:
     """Majority vote over the last ``n`` ``rows x cols`` bool grids."""
 
-    def __init__(self, rows: int, cols: int, n: int = 5, method: str = "auto"):
+    def __init__(self, rows: int, cols: int, n: int, method: str = "auto"):
         """``method``: ``"auto"`` (shift registers when ``n <= 8``), ``"shift"`` or ``"counts"``."""
         if not (isinstance(n, (int, np.integer)) and n >= 1):
             raise InputError(f"smoothing window must be an integer >= 1, got {n!r}")

@@ -53,9 +53,11 @@ def run(quick: bool = False) -> list[BenchRow]:
                  ratio=base.median / full.median, target_ms=TARGET_MS,
                  note="classify (centre sampling) + decide, ground check excluded"),
     ]
-    seed_stats = measure(lambda: seed_ground_check(depth.nearness), runs=runs // 4, warmup=warmup // 4)
+    seed_stats = measure(lambda: seed_ground_check(depth.nearness, cfg.hazard_threshold, cfg.hazard_stride),
+                         runs=runs // 4, warmup=warmup // 4)
     rows.append(BenchRow("reasoning.ground seed 640x480", seed_stats, note="seed 002 §3.4 strip medians"))
-    plane = measure(lambda: ground_plane_check(depth.nearness), runs=runs // 4, warmup=warmup // 4)
+    plane = measure(lambda: ground_plane_check(depth.nearness, cfg.plane_threshold, cfg.hazard_stride),
+                    runs=runs // 4, warmup=warmup // 4)
     rows.append(BenchRow("reasoning.ground plane 640x480", plane, baseline="reasoning.ground seed 640x480",
                          ratio=seed_stats.median / plane.median, note="ground-plane consistency variant"))
     return rows

@@ -319,7 +319,7 @@ class DecisionStabiliser:
     backwards (a new source) resets the history.
     """
 
-    def __init__(self, dwell_s: float = 1.0, clear_dwell_s: float = 0.5):
+    def __init__(self, dwell_s: float, clear_dwell_s: float):
         self.dwell_s = float(dwell_s)
         self.clear_dwell_s = float(clear_dwell_s)
         self.reset()

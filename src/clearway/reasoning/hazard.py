@@ -6,7 +6,7 @@ data, e.g. sparse LiDAR); fractions are of the frame height / width.
 ``seed_ground_check`` is the seed's rule, exactly: the median nearness of the
 *mid-centre* strip (rows 35-55 %, central 30 % of the width) and of the
 *bottom-centre* strip (rows 75-95 %, same columns); a hazard when
-``bottom - mid > threshold`` (0.25). Sign: with 1 = near, the floor just in front
+``bottom - mid > threshold`` (``reasoning.hazard_threshold``). Sign: with 1 = near, the floor just in front
 of the feet (bottom strip) is normally *nearer* than the mid strip, so the rule
 fires when the mid strip is much *farther* than the bottom one - a drop, but also
 an ordinary flat floor seen at a steep enough angle or an open corridor. It does
@@ -19,7 +19,7 @@ any affine normalisation of inverse depth (MiDaS-style relative maps). It fits
 ``nearness = a * row + b`` to the row medians of the bottom strip, predicts the
 mid strip from the fitted plane and flags a drop when the mid strip is farther
 than the floor plane predicts by more than a *relative* threshold
-(``(predicted - observed) / predicted > 0.25``: the mid strip's inverse depth is
+(``(predicted - observed) / predicted > reasoning.plane_threshold``: the mid strip's inverse depth is
 more than a quarter below the floor's). Rows where the plane predicts nearness
 <= 0.05 (at or above the horizon) are not ground and are skipped; a bottom strip
 whose row profile is not a line (R^2 < 0.5: an object, clutter) claims nothing.
@@ -85,7 +85,7 @@ def strip_medians(nearness: np.ndarray, stride: int = 1) -> tuple[float, float]:
             _median(_strip(nearness, BOTTOM_ROWS, CENTER_COLS, stride)))
 
 
-def seed_ground_check(nearness: np.ndarray, threshold: float = 0.25, stride: int = 1) -> GroundCheck:
+def seed_ground_check(nearness: np.ndarray, threshold: float, stride: int) -> GroundCheck:
     """The seed 002 §3.4 rule: hazard when ``median(bottom) - median(mid) > threshold``."""
     mid, bottom = strip_medians(nearness, stride)
     if not (np.isfinite(mid) and np.isfinite(bottom)):
@@ -112,7 +112,7 @@ def _row_medians(nearness: np.ndarray, rows: tuple[float, float], stride: int) -
     return idx[ok], med[ok]
 
 
-def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: int = 1,
+def ground_plane_check(nearness: np.ndarray, threshold: float, stride: int,
                        min_rows: int = 3, min_pred: float = 0.05, min_r2: float = 0.5) -> GroundCheck:
     """Ground-plane consistency: is the mid strip farther than the floor fitted in the bottom strip?
 
@@ -151,8 +151,8 @@ def ground_plane_check(nearness: np.ndarray, threshold: float = 0.25, stride: in
     return GroundCheck(hazard, "ground_plane", mid, bottom, score, threshold, reason)
 
 
-def ground_check(nearness: np.ndarray, method: str = "seed", threshold: float = 0.25,
-                 stride: int = 1, plane_threshold: float = 0.25) -> GroundCheck | None:
+def ground_check(nearness: np.ndarray, method: str, threshold: float, stride: int,
+                 plane_threshold: float) -> GroundCheck | None:
     """Dispatch on ``method`` (``"seed" | "ground_plane" | "off"``; ``"off"`` gives ``None``).
 
     ``threshold`` is the seed rule's absolute nearness gap, ``plane_threshold`` the ground-plane

@@ -86,9 +86,8 @@ def near_shares(metric_m: np.ndarray, range_m: float = 2.0, rows: tuple[float, f
     return out[0], out[1], out[2]
 
 
-def nearfield_check(metric_m: np.ndarray, range_m: float = 2.0, share: float = 0.25,
-                    rows: tuple[float, float] = (0.35, 0.65), zone_left: float = 0.33,
-                    zone_right: float = 0.66) -> NearField:
+def nearfield_check(metric_m: np.ndarray, range_m: float, share: float, rows: tuple[float, float],
+                    zone_left: float, zone_right: float) -> NearField:
     """The near-field check of one frame (see module doc)."""
     left, center, right = near_shares(metric_m, range_m, rows, zone_left, zone_right)
     return NearField(left, center, right, float(range_m), float(share))

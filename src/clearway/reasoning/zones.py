@@ -9,13 +9,14 @@ not know (``metric_m`` NaN there) has unknown nearness too, and the decision eng
 unknown as near when it weighs risks.
 
 Tiers (seed §3.5; Stage 4 of the same seed states the inverse, "Near (< 0.33)",
-which contradicts §3.5 and the 1 = near convention of §3.3, so §3.5 is used):
+which contradicts §3.5 and the 1 = near convention of §3.3, so §3.5 is used). The thresholds are
+:class:`~clearway.config.ReasoningConfig` fields (their defaults are the seed's values and live there):
 
-* nearness: Near ``n >= near`` (0.67), Medium ``far <= n < near``, Far ``n < far`` (0.33);
-* metres:   Near ``d < near_m`` (2 m), Medium ``near_m <= d < far_m``, Far ``d >= far_m`` (5 m).
+* nearness: Near ``n >= near``, Medium ``far <= n < near``, Far ``n < far``;
+* metres:   Near ``d < near_m``, Medium ``near_m <= d < far_m``, Far ``d >= far_m``.
 
-Zones (seed §3.5): Left ``cx < zone_left`` (0.33), Center ``zone_left <= cx <= zone_right``,
-Right ``cx > zone_right`` (0.66). When the geometry stage knows an object's ground footprint
+Zones (seed §3.5): Left ``cx < zone_left``, Center ``zone_left <= cx <= zone_right``,
+Right ``cx > zone_right``. When the geometry stage knows an object's ground footprint
 (``detections.data["in_path"]`` 1/0), Center means *in the metric ego corridor* and Left/Right the
 side of the footprint instead (:func:`metric_zones`); objects with unknown geometry keep the thirds.
 """
@@ -34,13 +35,13 @@ ZONES = (LEFT, CENTER, RIGHT)
 TIERS = (NEAR, MEDIUM, FAR, UNKNOWN)
 
 
-def zone_of(cx_norm: np.ndarray | float, left: float = 0.33, right: float = 0.66) -> np.ndarray:
+def zone_of(cx_norm: np.ndarray | float, left: float, right: float) -> np.ndarray:
     """Zone names for normalised box-centre x positions (array in, array of str out)."""
     cx = np.asarray(cx_norm, dtype=np.float64)
     return np.where(cx < left, LEFT, np.where(cx > right, RIGHT, CENTER)).astype(object)
 
 
-def tier_from_nearness(nearness: np.ndarray | float, near: float = 0.67, far: float = 0.33) -> np.ndarray:
+def tier_from_nearness(nearness: np.ndarray | float, near: float, far: float) -> np.ndarray:
     """Tier names for nearness values (1 = near); NaN -> ``"unknown"``."""
     n = np.asarray(nearness, dtype=np.float64)
     with np.errstate(invalid="ignore"):
@@ -49,7 +50,7 @@ def tier_from_nearness(nearness: np.ndarray | float, near: float = 0.67, far: fl
     return out
 
 
-def tier_from_metres(distance_m: np.ndarray | float, near_m: float = 2.0, far_m: float = 5.0) -> np.ndarray:
+def tier_from_metres(distance_m: np.ndarray | float, near_m: float, far_m: float) -> np.ndarray:
     """Tier names for metric distances; NaN, infinite or non-positive -> ``"unknown"``."""
     d = np.asarray(distance_m, dtype=np.float64)
     with np.errstate(invalid="ignore"):
