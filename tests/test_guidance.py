@@ -234,7 +234,7 @@ def test_nearfield_shares_hand_computed():
     nf = nearfield_check(z, 2.0, 0.25, (0.35, 0.65), 1 / 3, 2 / 3)
     assert nf.blocked and nf.proposal().action is Action.STOP  # left is at the share, right unknown
     with pytest.raises(InputError):
-        near_shares(np.zeros(5))
+        near_shares(np.zeros(5), 2.0, (0.35, 0.65), 1 / 3, 2 / 3)
 
 
 def test_single_frame_depth_spike_is_not_a_wall():

@@ -202,6 +202,14 @@ class FusionConfig(_Section):
     tau_nav: float = Field(0.4, ge=0, description="obstacle density threshold of eq. 3.8")
     tau_conf: float = Field(0.35, ge=0, description="mean-uncertainty threshold of eq. 3.8")
 
+    @model_validator(mode="after")
+    def _check(self) -> FusionConfig:
+        if self.clip_low >= self.clip_high:
+            raise ValueError(f"fusion.clip_low ({self.clip_low}) must be below fusion.clip_high ({self.clip_high})")
+        if self.blur % 2 == 0:
+            raise ValueError(f"fusion.blur must be odd, got {self.blur}")
+        return self
+
 
 class GridConfig(_Section):
     """The obstacle matrix (seed 000 §III-C/D); see ``docs/grid.md``."""
@@ -558,15 +566,33 @@ class Config(_Section):
 # --------------------------------------------------------------------------- loading
 
 
-def _format_error(exc: ValidationError) -> str:
+def _format_error(exc: ValidationError, prefix: str = "") -> str:
     lines = []
     for err in exc.errors():
-        key = ".".join(str(p) for p in err["loc"]) or "<config>"
+        key = ".".join([prefix] * bool(prefix) + [str(p) for p in err["loc"]]) or "<config>"
         if err["type"] == "extra_forbidden":
             lines.append(f"unknown key '{key}'")
         else:
             lines.append(f"'{key}': {err['msg']} (got {err.get('input')!r})")
     return "invalid config: " + "; ".join(lines)
+
+
+def field_default(section: type[BaseModel], name: str) -> Any:
+    """The default of the config field ``section.name``: the one place a setting's default is written.
+
+    Code outside this module that needs a setting's default (a dataclass mirroring a section, a
+    widget's initial value) reads it here instead of repeating the number.
+    """
+    return section.model_fields[name].get_default(call_default_factory=True)
+
+
+def check_fields(section: type[BaseModel], prefix: str, **values: Any) -> None:
+    """Validate ``values`` against the constraints of ``section``'s fields (the config model is the one
+    home of every check); :class:`ConfigError` names the key as ``prefix.name``."""
+    try:
+        section.model_validate(values)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc, prefix)) from None
 
 
 def deep_merge(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:

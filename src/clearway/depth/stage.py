@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..config import FusionConfig
 from ..errors import ConfigError, InputError
 from ..pipeline import timer
 from ..types import FrameResult
@@ -40,12 +41,8 @@ class FusionStage:
 
     name = "fusion"
 
-    def __init__(self, cfg: Any):
-        self.cfg = cfg
-        if cfg.clip_low >= cfg.clip_high:
-            raise ConfigError(f"fusion.clip_low ({cfg.clip_low}) must be below fusion.clip_high ({cfg.clip_high})")
-        if cfg.blur % 2 == 0:
-            raise ConfigError(f"fusion.blur must be odd, got {cfg.blur}")
+    def __init__(self, cfg: FusionConfig):
+        self.cfg = cfg  # validated by FusionConfig (clip_low < clip_high, odd blur)
 
     def __call__(self, result: FrameResult) -> None:
         if result.depth is None:

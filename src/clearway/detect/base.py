@@ -18,6 +18,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from ..config import DetectorConfig, check_fields, field_default
 from ..errors import ConfigError, InputError
 from ..runtime import Session, TensorSpec
 from ..types import Detections, validate_image
@@ -26,9 +27,14 @@ RELEVANT_CLASSES = ("person", "bicycle", "car", "motorcycle", "bus", "truck")
 """Seed 003 eq. 3.4, ``C_relevant``: the obstacle classes kept for navigation."""
 
 
+_CONFIG_OWNED = ("conf", "iou", "max_det", "dilate")
+"""Options that are :class:`~clearway.config.DetectorConfig` fields: defaults and checks live there."""
+
+
 @dataclass
 class DetectorOptions:
-    """Options common to every family.
+    """Options common to every family (the config-owned ones take their defaults and checks from
+    :class:`~clearway.config.DetectorConfig`; :meth:`from_config` builds them from that section).
 
     Attributes:
         conf: keep detections with confidence >= ``conf``.
@@ -43,23 +49,25 @@ class DetectorOptions:
         multi_label: YOLO heads: keep every class above ``conf`` per candidate (``ultralytics val``).
     """
 
-    conf: float = 0.25
-    iou: float = 0.45
-    max_det: int = 300
+    conf: float = field_default(DetectorConfig, "conf")
+    iou: float = field_default(DetectorConfig, "iou")
+    max_det: int = field_default(DetectorConfig, "max_det")
     classes: Sequence[str] | None = None
     class_map: Mapping[str, str] = field(default_factory=dict)
-    dilate: float = 0.0
+    dilate: float = field_default(DetectorConfig, "dilate")
     grayscale: bool = False
     input_size: int | tuple[int, int] | None = None
     multi_label: bool = False
 
     def __post_init__(self) -> None:
-        if not 0 <= self.conf <= 1 or not 0 <= self.iou <= 1:
-            raise ConfigError(f"conf and iou must lie in [0, 1], got conf={self.conf}, iou={self.iou}")
-        if self.max_det < 1:
-            raise ConfigError(f"max_det must be >= 1, got {self.max_det}")
-        if self.dilate < 0:
-            raise ConfigError(f"dilate must be >= 0, got {self.dilate}")
+        check_fields(DetectorConfig, "detector", **{k: getattr(self, k) for k in _CONFIG_OWNED})
+
+    @classmethod
+    def from_config(cls, cfg: DetectorConfig) -> DetectorOptions:
+        """The options a (validated) ``[detector]`` section asks for."""
+        return cls(conf=cfg.conf, iou=cfg.iou, max_det=cfg.max_det, classes=cfg.classes,
+                   class_map=dict(cfg.class_map), dilate=cfg.dilate, grayscale=cfg.grayscale,
+                   input_size=cfg.input_size)
 
 
 @dataclass

@@ -102,7 +102,7 @@ def run(quick: bool = False) -> list[BenchRow]:
     rows: list[BenchRow] = []
     pred = synthetic_head()
     base = measure(lambda: reference_decode(pred), runs=max(runs // 5, 10), warmup=warm)
-    ours = measure(lambda: decode_yolo(pred, 0.25, 0.45), runs=runs, warmup=warm)
+    ours = measure(lambda: decode_yolo(pred, 0.25, 0.45, 300), runs=runs, warmup=warm)
     rows.append(BenchRow("detect.yolo_decode_nms_8400", ours, baseline="numpy argmax + greedy NMS loop",
                          ratio=base.median / ours.median, target_ms=1.5,
                          note=f"{pred.shape[1]} candidates, 80 classes, conf 0.25, iou 0.45"))

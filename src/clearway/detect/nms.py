@@ -16,8 +16,8 @@ def xywh_to_xyxy(b: np.ndarray) -> np.ndarray:
     return np.concatenate([b[:, 0:2] - half, b[:, 0:2] + half], axis=1)
 
 
-def nms(xyxy: np.ndarray, scores: np.ndarray, class_id: np.ndarray | None = None, iou: float = 0.45,
-        max_det: int = 300, score_threshold: float = 0.0) -> np.ndarray:
+def nms(xyxy: np.ndarray, scores: np.ndarray, class_id: np.ndarray | None, iou: float, max_det: int,
+        score_threshold: float = 0.0) -> np.ndarray:
     """Indices of the boxes kept by NMS, best first.
 
     With ``class_id`` boxes only suppress boxes of their own class (class-aware NMS through
@@ -39,7 +39,7 @@ def nms(xyxy: np.ndarray, scores: np.ndarray, class_id: np.ndarray | None = None
     return keep[:max_det]
 
 
-def decode_yolo(pred: np.ndarray, conf: float = 0.25, iou: float = 0.45, max_det: int = 300,
+def decode_yolo(pred: np.ndarray, conf: float, iou: float, max_det: int,
                 box_scale: float | tuple[float, float] = 1.0, multi_label: bool = False,
                 agnostic: bool = False, max_candidates: int = 30000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Decode a YOLOv8/YOLO11 head ``(4 + nc, N)`` (rows ``cx, cy, w, h``, then class scores).

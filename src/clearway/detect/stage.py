@@ -14,7 +14,7 @@ from ..errors import ConfigError
 from ..numeric import check_outputs
 from ..pipeline import timer
 from ..types import FrameResult
-from .base import Detector
+from .base import Detector, DetectorOptions
 
 
 class DetectorStage:
@@ -58,9 +58,7 @@ def detector_from_config(cfg: DetectorConfig) -> Detector:
         raise ConfigError("detector.enabled is true but detector.model is not set (registry name or path)")
     return load_detector(cfg.model, family=cfg.family, labels=cfg.labels, threads=cfg.threads,
                          providers=list(cfg.providers), delegate=cfg.delegate,
-                         delegate_options=dict(cfg.delegate_options), conf=cfg.conf, iou=cfg.iou,
-                         max_det=cfg.max_det, classes=cfg.classes, class_map=dict(cfg.class_map),
-                         dilate=cfg.dilate, grayscale=cfg.grayscale, input_size=cfg.input_size)
+                         delegate_options=dict(cfg.delegate_options), **vars(DetectorOptions.from_config(cfg)))
 
 
 def build(config: Config) -> DetectorStage | None:

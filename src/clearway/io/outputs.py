@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config import GridConfig, OutputConfig, field_default
 from ..errors import OutputError, require
 from ..types import SCHEMA_VERSION, Action, Decision, FrameResult, ObstacleGrid, StageError
 
@@ -229,7 +230,7 @@ class VideoWorker:
     encoding a frame is reported (naming that frame) on the next frame's record and at close.
     """
 
-    def __init__(self, video: VideoSink, inset: str = "auto", depth: int = 8):
+    def __init__(self, video: VideoSink, inset: str = field_default(OutputConfig, "inset"), depth: int = 8):
         self.video, self.inset = video, inset
         self._queue: queue.Queue = queue.Queue(maxsize=depth)
         self._errors: list[str] = []
@@ -425,14 +426,16 @@ class OutputsStage:
     name = "outputs"
 
     def __init__(self, *, video: VideoSink | None = None, jsonl: JsonlSink | None = None,
-                 link: UdpSink | None = None, window: WindowSink | None = None, inset: str = "auto",
-                 grid_shape: tuple[int, int] = (6, 8), video_thread: bool = True):
+                 link: UdpSink | None = None, window: WindowSink | None = None,
+                 inset: str = field_default(OutputConfig, "inset"), grid_shape: tuple[int, int] | None = None,
+                 video_thread: bool = field_default(OutputConfig, "video_thread")):
         self.video, self.jsonl, self.link, self.window = video, jsonl, link, window
         # the video is drawn and encoded off the frame loop unless a live window needs the same image
         self._video_worker = (VideoWorker(video, inset) if video is not None and video_thread
                               and (window is None or not window.enabled) else None)
         self.inset = inset
-        self.grid_shape = grid_shape
+        # the all-blocked fail-safe grid's shape before any grid was seen (None: the config's default size)
+        self.grid_shape = grid_shape or (field_default(GridConfig, "rows"), field_default(GridConfig, "cols"))
         self.metadata: dict[str, Any] = {"run_id": f"{int(time.time() * 1e3):x}-{os.getpid()}", "source": ""}
         self.fps: float | None = None
         self.frames = 0

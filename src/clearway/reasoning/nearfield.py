@@ -62,9 +62,8 @@ class NearField:
         return Decision(action, msg, why, Severity.WARNING, "nearfield")
 
 
-def near_shares(metric_m: np.ndarray, range_m: float = 2.0, rows: tuple[float, float] = (0.35, 0.65),
-                zone_left: float = 0.33, zone_right: float = 0.66, min_valid: float = 0.5
-                ) -> tuple[float, float, float]:
+def near_shares(metric_m: np.ndarray, range_m: float, rows: tuple[float, float], zone_left: float,
+                zone_right: float, min_valid: float = 0.5) -> tuple[float, float, float]:
     """``(left, center, right)`` share of known band pixels nearer than ``range_m`` (``NaN`` when under
     ``min_valid`` of a zone's pixels are known)."""
     z = np.asarray(metric_m, dtype=np.float32)

@@ -11,7 +11,17 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..config import Config, config_from_dict, load_config
+from ..config import (
+    Config,
+    DepthConfig,
+    DetectorConfig,
+    GridConfig,
+    SourceConfig,
+    SpeechConfig,
+    config_from_dict,
+    field_default,
+    load_config,
+)
 
 SPEECH_BACKENDS = ("auto", "espeak", "pyttsx3", "gtts", "none")
 TARGET_WIDTHS = (0, 320, 480, 640, 960, 1280)  # 0 = keep the camera's resolution
@@ -19,22 +29,22 @@ TARGET_WIDTHS = (0, 320, 480, 640, 960, 1280)  # 0 = keep the camera's resolutio
 
 @dataclass
 class WebSettings:
-    """Everything the sidebar can change at run time."""
+    """Everything the sidebar can change at run time (defaults: the config's, read from its models)."""
 
     preset: str | None = None
     detector_enabled: bool = True
     model: str | None = None
-    target_width: int = 640
-    skip: int = 1
-    conf: float = 0.25
+    target_width: int = field_default(SourceConfig, "target_width") or 0
+    skip: int = field_default(SourceConfig, "skip")
+    conf: float = field_default(DetectorConfig, "conf")
     classes: list[str] = field(default_factory=list)
-    depth_enabled: bool = False
+    depth_enabled: bool = field_default(DepthConfig, "enabled")
     depth_model: str | None = None
-    rows: int = 6
-    cols: int = 8
-    smoothing_n: int = 5
-    speech_backend: str = "auto"
-    repeat_delay_s: float = 4.0
+    rows: int = field_default(GridConfig, "rows")
+    cols: int = field_default(GridConfig, "cols")
+    smoothing_n: int = field_default(GridConfig, "smoothing_n")
+    speech_backend: str = field_default(SpeechConfig, "backend")
+    repeat_delay_s: float = field_default(SpeechConfig, "repeat_delay_s")
 
     @classmethod
     def from_config(cls, config: Config) -> WebSettings:
