@@ -107,7 +107,8 @@ def test_no_literal_default_shadows_a_config_field(section):
 @pytest.mark.parametrize("obj,attr,owner", [
     (DetectorOptions(), "conf", "detector.conf"), (DetectorOptions(), "iou", "detector.iou"),
     (DetectorOptions(), "max_det", "detector.max_det"), (DetectorOptions(), "dilate", "detector.dilate"),
-    (WebSettings(), "conf", "detector.conf"), (WebSettings(), "rows", "grid.rows"), (WebSettings(), "cols", "grid.cols"),
+    (WebSettings(), "conf", "detector.conf"), (WebSettings(), "rows", "grid.rows"),
+    (WebSettings(), "cols", "grid.cols"),
     (WebSettings(), "smoothing_n", "grid.smoothing_n"), (WebSettings(), "skip", "source.skip"),
     (WebSettings(), "target_width", "source.target_width"), (WebSettings(), "speech_backend", "speech.backend"),
     (WebSettings(), "repeat_delay_s", "speech.repeat_delay_s"),
