@@ -21,9 +21,13 @@ from .types import (
     FrameResult,
     HazardWarning,
     ObstacleGrid,
+    ProposalKey,
     Severity,
     StageError,
+    Tier,
+    WarningKind,
     WarningLevel,
+    Zone,
 )
 
 if TYPE_CHECKING:
@@ -58,9 +62,13 @@ __all__ = [
     "ModelError",
     "ObstacleGrid",
     "Pipeline",
+    "ProposalKey",
     "Severity",
     "StageError",
+    "Tier",
+    "WarningKind",
     "WarningLevel",
+    "Zone",
     "__version__",
     "load_config",
 ]

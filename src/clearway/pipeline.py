@@ -33,12 +33,12 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .numeric import NumericError, check_changed, check_field, snapshot
-from .types import Action, Decision, Frame, FrameResult, ObstacleGrid, Severity, StageError
+from .types import FIELD_WRITERS, Action, Decision, Frame, FrameResult, ObstacleGrid, Severity, StageError
 
 GROUPS = ("perception", "mapping", "reasoning", "outputs")
 GUIDANCE_GROUPS = ("perception", "mapping", "reasoning")
 """Groups whose failure on a frame makes that frame's decision the safe STOP."""
-_FIELD_OWNER = {"detections": "detector", "score_map": "detector", "depth": "depth", "disparity": "stereo"}
+_FIELD_OWNER = {f: FIELD_WRITERS[f].owner for f in ("detections", "score_map", "depth", "disparity")}
 
 
 @runtime_checkable

@@ -32,6 +32,115 @@ SCHEMA_VERSION = 1
 """Version of the JSON record written by :meth:`FrameResult.to_dict`."""
 
 
+# --------------------------------------------------------------------------- vocabularies
+
+
+class Vocabulary(str, enum.Enum):
+    """A closed set of names exchanged between stages. Members are ``str``: they compare and hash as
+    their value, and ``str()``, f-strings and JSON give the value, so records stay plain strings."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+class OrderedVocabulary(Vocabulary):
+    """A :class:`Vocabulary` whose members are ordered as declared (first = lowest); members compare
+    with members or their values, never alphabetically."""
+
+    @property
+    def rank(self) -> int:
+        return _rank(type(self), self)
+
+    def _other(self, other: Any) -> int:
+        return _rank(type(self), type(self)(other))
+
+    def __lt__(self, other: Any) -> bool:
+        return self.rank < self._other(other)
+
+    def __le__(self, other: Any) -> bool:
+        return self.rank <= self._other(other)
+
+    def __gt__(self, other: Any) -> bool:
+        return self.rank > self._other(other)
+
+    def __ge__(self, other: Any) -> bool:
+        return self.rank >= self._other(other)
+
+
+def _rank(cls: type, member: Any) -> int:
+    order = cls.__dict__.get("_order_of")
+    if order is None:
+        order = {m: i for i, m in enumerate(cls)}
+        type.__setattr__(cls, "_order_of", order)
+    return order[member]
+
+
+class Zone(Vocabulary):
+    """Horizontal zone of an object (seed 002 §3.5; thresholds ``reasoning.zone_left/right``)."""
+
+    LEFT = "left"
+    CENTER = "center"
+    RIGHT = "right"
+
+
+class Tier(Vocabulary):
+    """Distance tier of an object (thresholds ``reasoning.near/far``, ``near_m/far_m``). Known tiers are
+    ordered by proximity with :meth:`proximity` (far 0 < medium 1 < near 2); ``UNKNOWN`` has no place on
+    that scale (``None``): unknown is never far, what it counts as is the decision engine's policy."""
+
+    NEAR = "near"
+    MEDIUM = "medium"
+    FAR = "far"
+    UNKNOWN = "unknown"
+
+    @property
+    def proximity(self) -> int | None:
+        return {"far": 0, "medium": 1, "near": 2}.get(self.value)
+
+    def _cmp(self, other: Any) -> tuple[int, int]:
+        a, b = self.proximity, Tier(other).proximity
+        if a is None or b is None:
+            raise TypeError("the unknown tier is not ordered: decide what unknown means (never far)")
+        return a, b
+
+    def __lt__(self, other: Any) -> bool:
+        a, b = self._cmp(other)
+        return a < b
+
+    def __le__(self, other: Any) -> bool:
+        a, b = self._cmp(other)
+        return a <= b
+
+    def __gt__(self, other: Any) -> bool:
+        a, b = self._cmp(other)
+        return a > b
+
+    def __ge__(self, other: Any) -> bool:
+        a, b = self._cmp(other)
+        return a >= b
+
+
+class ProposalKey(Vocabulary):
+    """Keys of ``FrameResult.proposals``, in the order the decision engine looks at them."""
+
+    NEARFIELD = "nearfield"  # reasoning: dense metric depth blocks a zone
+    FORWARD_PATH = "forward_path"  # fusion: seed 003 eq. 3.6-3.8
+    GRID_DIRECTION = "grid_direction"  # grid: free-corridor direction
+
+
+class WarningKind(Vocabulary):
+    """What a :class:`HazardWarning` is about."""
+
+    COLLISION = "collision"  # collision stage: an object closing in (distance / time to collision)
+    GROUND_DROP = "ground_drop"  # stereo_distance: a descending step below the fitted ground
+
+
+_WARNING_KINDS = frozenset(k.value for k in WarningKind)
+
+
 # --------------------------------------------------------------------------- helpers
 
 
@@ -457,8 +566,9 @@ class ObstacleGrid:
 # --------------------------------------------------------------------------- decisions & warnings
 
 
-class Action(str, enum.Enum):
-    """Navigation commands, from every seed's vocabulary in one set."""
+class Action(Vocabulary):
+    """Navigation commands, from every seed's vocabulary in one set (not ordered: urgency is
+    :class:`Severity`)."""
 
     FORWARD = "forward"  # path clear / SAFE_FORWARD
     CAUTION = "caution"  # CAUTION_FORWARD: go on slowly
@@ -521,8 +631,8 @@ class Decision:
                    Severity[d.get("severity", "info").upper()], d.get("rule", ""))
 
 
-class WarningLevel(str, enum.Enum):
-    """Collision-warning levels drawn green / amber / red."""
+class WarningLevel(OrderedVocabulary):
+    """Hazard-warning levels drawn green / amber / red, ordered ``SAFE < CAUTION < WARNING``."""
 
     SAFE = "safe"
     CAUTION = "caution"
@@ -531,11 +641,12 @@ class WarningLevel(str, enum.Enum):
 
 @dataclass
 class HazardWarning:
-    """A warning about one hazard (the issue's ``Warning``; renamed to not shadow the builtin).
+    """A warning about one hazard (``HazardWarning`` so as not to shadow the builtin ``Warning``).
 
     Attributes:
-        kind: ``"collision"``, ``"ground_drop"``, ``"perception_lost"``, ...
-        level: SAFE / CAUTION / WARNING.
+        kind: a :class:`WarningKind` (``"collision"``, ``"ground_drop"``); a user stage's own kind stays a
+            plain string (the decision engine weighs it like a collision warning).
+        level: a :class:`WarningLevel`, SAFE < CAUTION < WARNING.
         message: short human text.
         object_index: index into the frame's ``Detections`` (``None`` if not about one object).
         track_id: tracker id of the object, if tracked.
@@ -543,7 +654,7 @@ class HazardWarning:
         ttc_s: time to collision, seconds.
     """
 
-    kind: str
+    kind: WarningKind | str
     level: WarningLevel
     message: str = ""
     object_index: int | None = None
@@ -552,6 +663,10 @@ class HazardWarning:
     ttc_s: float | None = None
 
     def __post_init__(self) -> None:
+        if self.kind in _WARNING_KINDS:
+            self.kind = WarningKind(self.kind)
+        elif not isinstance(self.kind, str) or not self.kind:
+            raise InputError(f"HazardWarning.kind must be a WarningKind or a non-empty name, got {self.kind!r}")
         self.level = WarningLevel(self.level)
 
     def to_dict(self) -> dict[str, Any]:
@@ -586,28 +701,95 @@ class StageError:
 # --------------------------------------------------------------------------- FrameResult
 
 
+@dataclass(frozen=True)
+class Writers:
+    """Who writes one :class:`FrameResult` field: the owner first, then any hand-over, in run order."""
+
+    writers: tuple[str, ...]
+    note: str = ""
+
+    @property
+    def owner(self) -> str:
+        return self.writers[0]
+
+
+FIELD_WRITERS: dict[str, Writers] = {
+    "detections": Writers(("detector",)),
+    "detections.track_id": Writers(("detector",), "the tracker inside the detector stage"),
+    "detections.distance_m": Writers(("stereo_distance", "geometry"),
+                                     "geometry combines stereo with its own, stereo's kept in data.stereo_distance_m"),
+    "detections.xyz_m": Writers(("geometry",)),
+    "detections.xyz_sigma_m": Writers(("geometry",)),
+    "detections.data.disparity_px": Writers(("stereo_distance",)),
+    "detections.data.valid_px": Writers(("stereo_distance",)),
+    "detections.data.distance_sigma_m": Writers(("stereo_distance", "geometry"), "follows distance_m"),
+    "detections.data.stereo_distance_m": Writers(("geometry",)),
+    "detections.data.distance_method": Writers(("geometry",)),
+    "detections.data.x_left_m": Writers(("geometry",)),
+    "detections.data.x_right_m": Writers(("geometry",)),
+    "detections.data.in_path": Writers(("geometry",)),
+    "detections.data.above_horizon": Writers(("geometry",)),
+    "detections.data.ttc_s": Writers(("geometry",)),
+    "detections.data.zone": Writers(("reasoning",)),
+    "detections.data.tier": Writers(("reasoning",)),
+    "detections.data.nearness": Writers(("reasoning",)),
+    "score_map": Writers(("detector",)),
+    "depth": Writers(("depth", "stereo_distance"), "stereo_distance only when no depth stage filled it"),
+    "disparity": Writers(("stereo",)),
+    "obstacle_map": Writers(("stereo_distance", "fusion"), "fusion replaces the stereo map"),
+    "grid_raw": Writers(("grid",)),
+    "grid": Writers(("grid", "pipeline"), "the pipeline: all-blocked on a blind or failed frame"),
+    f"proposals.{ProposalKey.NEARFIELD.value}": Writers(("reasoning",)),
+    f"proposals.{ProposalKey.FORWARD_PATH.value}": Writers(("fusion",)),
+    f"proposals.{ProposalKey.GRID_DIRECTION.value}": Writers(("grid",)),
+    "decision": Writers(("reasoning", "pipeline"), "the pipeline: fail-safe STOP"),
+    f"warnings.{WarningKind.GROUND_DROP.value}": Writers(("stereo_distance",)),
+    f"warnings.{WarningKind.COLLISION.value}": Writers(("collision",)),
+}
+"""The writer of every field stages exchange (``proposals.<key>``, ``warnings.<kind>`` and
+``detections.<array>`` / ``detections.data.<key>`` name parts of a field); see :class:`FrameResult`."""
+
+
 @dataclass
 class FrameResult:
     """Everything the pipeline produced for one frame; stages fill it in turn.
 
-    Attributes:
-        frame: the input frame (not serialised).
-        detections: objects from the detector (``None`` if no detector ran).
-        depth: monocular depth (``None`` if disabled).
-        disparity: stereo disparity (``None`` if not stereo).
-        obstacle_map: optional ``H x W`` float32 obstacle likelihood in [0, 1] at frame
-            resolution (the fused map of seed 003, or stereo obstacles above the ground).
-        score_map: optional ``h x w`` float32 class-probability map of a dense/grid detector
-            (FOMO-style, e.g. 12 x 12), covering the whole frame; 1 = object.
-        grid_raw: the obstacle grid of this frame alone.
-        grid: the temporally smoothed grid (what decisions use).
-        proposals: decisions proposed by sub-systems before the decision engine merges them,
-            keyed by source (``"grid_direction"``, ``"forward_path"``, ...).
-        decision: the navigation decision.
-        warnings: hazard / collision warnings.
-        timings: per-stage wall time in **milliseconds** (``"total"`` for the frame).
-        errors: stage errors on this frame.
-        extras: small JSON-serialisable per-frame facts stages want logged.
+    Each field has one writer, the stage named below (:data:`FIELD_WRITERS` is the same table as
+    data, checked against a real run of every preset by ``tests/test_contract.py``). Where a second
+    stage writes a field it is a documented hand-over, always in run order:
+
+    ================  ===================  ==========================================================
+    field             written by           contents
+    ================  ===================  ==========================================================
+    frame             (the source)         the input frame (not serialised)
+    detections        detector             objects (``None`` if no detector ran); per-object arrays are
+                                           added by later stages: ``distance_m`` by stereo_distance,
+                                           then geometry (which keeps stereo's in
+                                           ``data["stereo_distance_m"]``), ``xyz_m`` by geometry,
+                                           ``data["zone"/"tier"/"nearness"]`` by reasoning
+    score_map         detector             ``h x w`` float32 class-probability map of a dense/grid
+                                           detector (FOMO-style), covering the whole frame; 1 = object
+    depth             depth                dense depth; hand-over: stereo_distance fills it (source
+                                           ``"stereo"``) only when no depth stage did
+    disparity         stereo               stereo disparity (``None`` if not stereo)
+    obstacle_map      stereo_distance      ``H x W`` float32 obstacle likelihood in [0, 1] at frame
+                                           resolution (stereo: pixels above the ground); hand-over:
+                                           fusion replaces it with the seed 003 fused map
+    grid_raw          grid                 the obstacle grid of this frame alone
+    grid              grid                 the temporally smoothed grid (what decisions use);
+                                           hand-over: the pipeline makes it all-blocked on a blind or
+                                           failed frame
+    proposals         one stage per key    sub-system decisions before the engine merges them, keyed
+                                           by :class:`ProposalKey`: ``nearfield`` reasoning,
+                                           ``forward_path`` fusion, ``grid_direction`` grid
+    decision          reasoning            the navigation decision; hand-over: the pipeline's
+                                           fail-safe STOP (camera blocked, stage failed, stereo down)
+    warnings          one stage per kind   hazard warnings, appended: ``ground_drop`` by
+                                           stereo_distance, ``collision`` by collision
+    timings           (each stage)         per-stage wall time in **milliseconds** (``"total"``)
+    errors            (the pipeline)       stage errors on this frame
+    extras            (each stage)         small JSON-serialisable facts, each stage its own keys
+    ================  ===================  ==========================================================
     """
 
     frame: Frame

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..types import Action, Decision, Severity
+from ..types import Action, Decision, ProposalKey, Severity
 
 SAFE_FORWARD = "SAFE_FORWARD"
 CAUTION_FORWARD = "CAUTION_FORWARD"
@@ -99,4 +99,5 @@ def decide_forward(obstacle_map: np.ndarray, sigma: np.ndarray | None = None, *,
     action, severity, message = _ACTIONS[label]
     reasons = (f"{label}: rho={rho:.3f} ({'>=' if rho >= tau_nav else '<'} tau_nav {tau_nav}), "
                f"sigma_avg={sigma_avg:.3f} ({'>=' if sigma_avg >= tau_conf else '<'} tau_conf {tau_conf})",)
-    return ForwardPath(label, rho, sigma_avg, Decision(action, message, reasons, severity, "forward_path"))
+    rule = ProposalKey.FORWARD_PATH.value
+    return ForwardPath(label, rho, sigma_avg, Decision(action, message, reasons, severity, rule))

@@ -7,7 +7,7 @@ from typing import Any
 from ..config import FusionConfig
 from ..errors import ConfigError, InputError
 from ..pipeline import timer
-from ..types import FrameResult
+from ..types import FrameResult, ProposalKey
 from .estimator import DepthEstimator, load_depth_estimator
 from .forward_path import decide_forward
 from .fusion import fuse, rasterize_detections
@@ -59,7 +59,7 @@ class FusionStage:
         with timer(result, "fusion.decide"):
             fp = decide_forward(fused.obstacle_map, depth.uncertainty, tau_nav=cfg.tau_nav, tau_conf=cfg.tau_conf)
         result.obstacle_map = fused.obstacle_map
-        result.proposals["forward_path"] = fp.decision
+        result.proposals[ProposalKey.FORWARD_PATH] = fp.decision
         result.extras["forward_path"] = fp.to_dict() | {"confident": round(float(fused.confident.mean()), 4)}
 
 

@@ -22,9 +22,9 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from ..types import Action, Decision, ObstacleGrid, Severity
+from ..types import Action, Decision, ObstacleGrid, ProposalKey, Severity
 
-RULE = "grid_direction"
+RULE = ProposalKey.GRID_DIRECTION.value
 
 
 def _fmt_cols(a: int, b: int) -> str:

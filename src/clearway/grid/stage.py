@@ -18,7 +18,7 @@ import numpy as np
 from ..config import Config, GridConfig
 from ..errors import InputError
 from ..pipeline import timer
-from ..types import FrameResult, ObstacleGrid
+from ..types import FrameResult, ObstacleGrid, ProposalKey
 from .direction import decide_direction
 from .projection import (
     _as_boxes,
@@ -119,7 +119,7 @@ class GridStage:
         result.grid = ObstacleGrid(occ, near)
         if self.cfg.direction:
             with timer(result, "grid.direction"):
-                result.proposals["grid_direction"] = decide_direction(
+                result.proposals[ProposalKey.GRID_DIRECTION] = decide_direction(
                     result.grid, self.cfg.direction_rows and min(self.cfg.direction_rows, self.cfg.rows),
                     self.cfg.direction_corridor and min(self.cfg.direction_corridor, self.cfg.cols),
                     self.cfg.direction_forward_cost, self.cfg.direction_stop_cost)

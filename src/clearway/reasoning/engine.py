@@ -47,12 +47,12 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..types import Action, Decision, HazardWarning, Severity, WarningLevel
+from ..types import Action, Decision, HazardWarning, ProposalKey, Severity, WarningKind, WarningLevel
 from .hazard import GroundCheck
 from .messages import Messages, metres
 from .zones import CENTER, LEFT, MEDIUM, NEAR, RIGHT, UNKNOWN, SceneObjects
 
-PROPOSAL_ORDER = ("nearfield", "forward_path", "grid_direction")
+PROPOSAL_ORDER = tuple(ProposalKey)
 _TURNS = (Action.TURN_LEFT, Action.TURN_RIGHT)
 _SOFT = (Action.CAUTION, Action.SLIGHT_LEFT, Action.SLIGHT_RIGHT)
 _DEFAULT_MESSAGES: dict[tuple, Messages] = {}
@@ -146,8 +146,8 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
                 else say.noun(objects.class_name[i], float(objects.confidence[i])))
 
     # 1. ground hazard
-    drops = [w for w in warnings if w.kind == "ground_drop" and w.level is WarningLevel.WARNING]
-    far_drops = [w for w in warnings if w.kind == "ground_drop" and w.level is WarningLevel.CAUTION]
+    drops = [w for w in warnings if w.kind == WarningKind.GROUND_DROP and w.level is WarningLevel.WARNING]
+    far_drops = [w for w in warnings if w.kind == WarningKind.GROUND_DROP and w.level is WarningLevel.CAUTION]
     if (ground is not None and ground.hazard) or drops:
         why = [f"ground_hazard[{ground.method}]: {ground.reason}"] if ground is not None and ground.hazard else []
         why += [f"warning ground_drop: {w.message or w.level.value}" for w in drops]
@@ -162,7 +162,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
         i = w.object_index
         return i is None or not 0 <= i < len(objects) or objects.zone[i] in cfg.collision_zones
 
-    collisions = [w for w in warnings if w.kind != "ground_drop"]
+    collisions = [w for w in warnings if w.kind != WarningKind.GROUND_DROP]
     hard = sorted((w for w in collisions if w.level is WarningLevel.WARNING and in_path(w)), key=_wkey)
     if hard:
         w = hard[0]
@@ -196,7 +196,7 @@ def decide(objects: SceneObjects | None = None, *, ground: GroundCheck | None = 
     else:
         risk = []
         center, near_left, near_right, unknown_center = [], [], [], []
-    grid = proposals.get("grid_direction") if proposals else None
+    grid = proposals.get(ProposalKey.GRID_DIRECTION) if proposals else None
     if center:
         top = max(center, key=lambda i: risk[i])
         r_left = sum(r for r, z in zip(risk, zone) if z == LEFT)

@@ -24,7 +24,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..types import Action, Decision, Severity
+from ..types import Action, Decision, ProposalKey, Severity
+
+RULE = ProposalKey.NEARFIELD.value
 
 
 @dataclass(frozen=True)
@@ -56,10 +58,10 @@ class NearField:
         free = [(s, a) for s, a in ((self.left, Action.TURN_LEFT), (self.right, Action.TURN_RIGHT))
                 if s == s and s < self.share]
         if not free:
-            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, "nearfield")
+            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, RULE)
         action = min(free, key=lambda x: x[0])[1]
         msg = "Obstacle ahead. Turn left." if action is Action.TURN_LEFT else "Obstacle ahead. Turn right."
-        return Decision(action, msg, why, Severity.WARNING, "nearfield")
+        return Decision(action, msg, why, Severity.WARNING, RULE)
 
 
 def near_shares(metric_m: np.ndarray, range_m: float, rows: tuple[float, float], zone_left: float,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..pipeline import timer
-from ..types import Decision, FrameResult
+from ..types import Decision, FrameResult, ProposalKey
 from .engine import DecisionStabiliser, decide
 from .hazard import GroundCheck, ground_check
 from .messages import Messages
@@ -88,7 +88,7 @@ class ReasoningStage:
                                        cfg.nearfield_rows, cfg.zone_left, cfg.zone_right)
             result.extras["nearfield"] = near.to_dict()
             if self._near_confirmed(near.blocked, result.frame.timestamp):
-                result.proposals["nearfield"] = near.proposal()
+                result.proposals[ProposalKey.NEARFIELD] = near.proposal()
         with timer(result, "reasoning.zones"):
             objects = classify(result.detections, result.depth, result.frame.width, cfg, result.frame.height)
         if result.detections is not None and len(result.detections):

@@ -27,12 +27,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..types import DepthMap, Detections
+from ..types import DepthMap, Detections, Tier, Zone
 
-LEFT, CENTER, RIGHT = "left", "center", "right"
-NEAR, MEDIUM, FAR, UNKNOWN = "near", "medium", "far", "unknown"
-ZONES = (LEFT, CENTER, RIGHT)
-TIERS = (NEAR, MEDIUM, FAR, UNKNOWN)
+LEFT, CENTER, RIGHT = Zone.LEFT, Zone.CENTER, Zone.RIGHT
+NEAR, MEDIUM, FAR, UNKNOWN = Tier.NEAR, Tier.MEDIUM, Tier.FAR, Tier.UNKNOWN
+ZONES = tuple(Zone)
+TIERS = tuple(Tier)
 
 
 def zone_of(cx_norm: np.ndarray | float, left: float, right: float) -> np.ndarray:
@@ -122,8 +122,8 @@ class SceneObjects:
     """Per-object spatial facts of one frame, as parallel arrays of length N.
 
     Attributes:
-        zone: ``"left" | "center" | "right"``.
-        tier: ``"near" | "medium" | "far" | "unknown"``.
+        zone: :class:`~clearway.types.Zone` values (``"left" | "center" | "right"``).
+        tier: :class:`~clearway.types.Tier` values (``"near" | "medium" | "far" | "unknown"``).
         nearness: sampled nearness (1 = near), ``NaN`` when unknown.
         distance_m: metric distance in metres, ``NaN`` when unknown.
         class_name: class names (``"class_<id>"`` for unknown ids).

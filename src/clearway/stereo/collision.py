@@ -36,7 +36,7 @@ import numpy as np
 
 from ..config import CollisionConfig
 from ..errors import InputError
-from ..types import Detections, HazardWarning, WarningLevel
+from ..types import Detections, HazardWarning, WarningKind, WarningLevel
 
 _RANK = {WarningLevel.SAFE: 0, WarningLevel.CAUTION: 1, WarningLevel.WARNING: 2}
 _LEVELS = (WarningLevel.SAFE, WarningLevel.CAUTION, WarningLevel.WARNING)
@@ -204,7 +204,7 @@ class CollisionMonitor:
             if not off_path and not math.isfinite(z) and level is WarningLevel.SAFE:
                 level = WarningLevel.CAUTION  # unknown distance is never safe
             out.append(HazardWarning(
-                kind="collision", level=level, message=_message(str(names[i]), level, z, ttc),
+                kind=WarningKind.COLLISION, level=level, message=_message(str(names[i]), level, z, ttc),
                 object_index=i, track_id=tid if tid >= 0 else None,
                 distance_m=z if math.isfinite(z) else None,
                 ttc_s=ttc if math.isfinite(ttc) else None))

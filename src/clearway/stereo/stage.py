@@ -24,7 +24,7 @@ import numpy as np
 from ..config import Config
 from ..errors import CalibrationError, InputError
 from ..pipeline import timer
-from ..types import DepthMap, FrameResult, HazardWarning, WarningLevel
+from ..types import DepthMap, FrameResult, HazardWarning, WarningKind, WarningLevel
 from .calibration import StereoCalibration, load_calibration, rectified_calibration
 from .collision import CollisionMonitor
 from .disparity import range_probe, range_saturation, require_valid
@@ -209,7 +209,7 @@ class DistanceStage:
         far = drop.distance_m is not None and drop.distance_m > sc.drop_caution_m
         where = "" if drop.distance_m is None else f" at {drop.distance_m:.1f} m"
         result.warnings.append(HazardWarning(
-            kind="ground_drop", level=WarningLevel.CAUTION if far else WarningLevel.WARNING,
+            kind=WarningKind.GROUND_DROP, level=WarningLevel.CAUTION if far else WarningLevel.WARNING,
             message=f"drop ahead{where}: {drop.reason}", distance_m=drop.distance_m))
 
     def _drop(self, disp, ground) -> GroundDrop | None:
