@@ -21,6 +21,8 @@ from clearway.errors import ConfigError
 from clearway.grid import direction, projection, smoothing
 from clearway.io.outputs import OutputsStage
 from clearway.reasoning import engine, hazard, nearfield, zones
+from clearway.speech.policy import AnnouncementGate, VoicePolicy
+from clearway.stereo import distance, obstacles
 from clearway.web.controls import WebSettings
 
 # function -> {parameter: "section.field"} for every parameter whose value a config field owns
@@ -55,6 +57,11 @@ OWNED = [
     (forward_path.decide_forward, {"tau_nav": "fusion.tau_nav", "tau_conf": "fusion.tau_conf"}),
     (nms.nms, {"iou": "detector.iou", "max_det": "detector.max_det"}),
     (nms.decode_yolo, {"conf": "detector.conf", "iou": "detector.iou", "max_det": "detector.max_det"}),
+    (distance.object_distances, {"shrink": "stereo.box_shrink", "min_valid_px": "stereo.min_valid_px"}),
+    (distance.box_disparities, {"shrink": "stereo.box_shrink"}),
+    (distance.box_disparity_spread, {"shrink": "stereo.box_shrink"}),
+    (obstacles.obstacle_map, {"min_height_m": "stereo.obstacle_min_height_m",
+                              "max_height_m": "stereo.obstacle_max_height_m"}),
 ]
 
 
@@ -75,19 +82,27 @@ def test_config_owned_parameters_have_no_default_of_their_own(func, params):
             f"{func.__qualname__}({name}=...) repeats the default of {owner}: take it from the config")
 
 
-# modules whose functions must not give a config field's name a literal default (the table above
-# names the parameters that are spelled differently from their field)
+# modules whose functions must not repeat a config field's default as a literal default of a parameter
+# of the same name (the table above names the parameters that are spelled differently)
 SCANNED = {
     "reasoning": ("reasoning/zones.py", "reasoning/hazard.py", "reasoning/nearfield.py", "reasoning/engine.py"),
     "grid": ("grid/projection.py", "grid/direction.py", "grid/smoothing.py"),
     "fusion": ("depth/fusion.py", "depth/forward_path.py"),
     "detector": ("detect/nms.py",),
+    "stereo": ("stereo/distance.py", "stereo/obstacles.py"),
 }
+
+
+def _same(literal, default) -> bool:
+    if isinstance(default, (list, tuple)) and isinstance(literal, tuple):
+        return tuple(default) == literal
+    return type(literal) is type(default) and literal == default
 
 
 @pytest.mark.parametrize("section", sorted(SCANNED))
 def test_no_literal_default_shadows_a_config_field(section):
-    fields = set(type(getattr(C.Config(), section)).model_fields)
+    model = type(getattr(C.Config(), section))
+    defaults = {name: C.field_default(model, name) for name in model.model_fields}
     root = Path(C.__file__).parent
     found = []
     for rel in SCANNED[section]:
@@ -99,8 +114,9 @@ def test_no_literal_default_shadows_a_config_field(section):
             positional = args.posonlyargs + args.args
             pairs = list(zip(positional[len(positional) - len(args.defaults):], args.defaults))
             pairs += [(a, d) for a, d in zip(args.kwonlyargs, args.kw_defaults) if d is not None]
-            found += [f"{rel}:{node.lineno} {node.name}({a.arg}=...)" for a, d in pairs
-                      if a.arg in fields and isinstance(d, (ast.Constant, ast.Tuple))]
+            found += [f"{rel}:{node.lineno} {node.name}({a.arg}={ast.unparse(d)})" for a, d in pairs
+                      if a.arg in defaults and isinstance(d, (ast.Constant, ast.Tuple))
+                      and _same(ast.literal_eval(d), defaults[a.arg])]
     assert not found, f"literal defaults of {section} config fields outside the config: {found}"
 
 
@@ -112,6 +128,11 @@ def test_no_literal_default_shadows_a_config_field(section):
     (WebSettings(), "smoothing_n", "grid.smoothing_n"), (WebSettings(), "skip", "source.skip"),
     (WebSettings(), "target_width", "source.target_width"), (WebSettings(), "speech_backend", "speech.backend"),
     (WebSettings(), "repeat_delay_s", "speech.repeat_delay_s"),
+    (VoicePolicy(), "repeat_delay_s", "speech.repeat_delay_s"),
+    (VoicePolicy(), "similarity_threshold", "speech.similarity"),
+    (VoicePolicy(), "interrupt_critical", "speech.interrupt_critical"), (AnnouncementGate(), "hold_s", "speech.hold_s"),
+    (AnnouncementGate(), "clear_hold_s", "speech.clear_hold_s"),
+    (AnnouncementGate(), "reminder_s", "speech.reminder_s"),
 ])
 def test_mirrors_of_a_section_read_its_defaults(obj, attr, owner):
     assert getattr(obj, attr) == C.field_default(*_field(owner))

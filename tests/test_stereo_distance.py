@@ -57,11 +57,11 @@ def test_median_in_shrunken_box_ignores_border_background():
     vals = np.full((100, 100), 5.0, np.float32)  # background 70 m
     vals[20:80, 20:80] = 35.0  # object 10 m, box drawn loosely around it
     dets = Detections([[10, 10, 90, 90]], [0.9], [2], {2: "car"})
-    dist, med, count = object_distances(dets, _disp(vals), shrink=0.5, return_stats=True)
+    dist, med, count = object_distances(dets, _disp(vals), 0.5, 20, return_stats=True)
     assert med[0] == 35.0 and count[0] == 40 * 40
     assert dist[0] == pytest.approx(10.0)
     # the full box would include background but the median still holds; a 1.0 shrink counts all pixels
-    assert object_distances(dets, _disp(vals), shrink=1.0, return_stats=True)[2][0] == 80 * 80
+    assert object_distances(dets, _disp(vals), 1.0, 20, return_stats=True)[2][0] == 80 * 80
 
 
 def test_too_few_valid_pixels_is_unknown():
@@ -69,10 +69,10 @@ def test_too_few_valid_pixels_is_unknown():
     valid = np.zeros((60, 60), bool)
     valid[30, 30:35] = True  # 5 valid pixels in the box
     dets = Detections([[20, 20, 40, 40], [0, 0, 60, 60]], [0.9, 0.8], [0, 0])
-    dist = object_distances(dets, _disp(vals, valid), min_valid_px=20)
+    dist = object_distances(dets, _disp(vals, valid), 0.5, 20)
     assert np.isnan(dist).all()
-    assert object_distances(dets, _disp(vals, valid), min_valid_px=5)[0] == pytest.approx(700 * 0.5 / 20)
-    assert object_distances(Detections.empty(), _disp(vals)).shape == (0,)
+    assert object_distances(dets, _disp(vals, valid), 0.5, 5)[0] == pytest.approx(700 * 0.5 / 20)
+    assert object_distances(Detections.empty(), _disp(vals), 0.5, 20).shape == (0,)
 
 
 def test_box_depth_median_for_lidar():

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from clearway.config import load_config
+from clearway.config import StereoConfig, load_config
 from clearway.errors import CalibrationError
 from clearway.pipeline import FunctionStage, Pipeline
 from clearway.stereo.obstacles import fit_ground, ground_from_geometry, height_above_ground, obstacle_map
@@ -13,6 +13,7 @@ from stereo_synth import shifted_pair
 from conftest import shared_path
 
 F, B, CY, H_CAM = 500.0, 0.1, 119.5, 1.0
+S = StereoConfig()  # the obstacle height band lives in the config
 
 
 def floor_scene(with_box=True):
@@ -37,13 +38,15 @@ def test_flat_floor_is_not_an_obstacle_but_a_box_is():
     assert g.horizon_row == pytest.approx(CY, abs=1.0)
     hgt = height_above_ground(disp, g)
     assert np.nanmax(np.abs(hgt[200:, :100])) < 0.05  # the floor is at height 0
-    om = obstacle_map(disp, 20.0, g)
+    om = obstacle_map(disp, 20.0, g, S.obstacle_min_height_m, S.obstacle_max_height_m)
     assert om[200:, :100].max() == 0 and om[200:, 220:].max() == 0  # floor
     assert om[:100].max() == 0  # the wall is beyond range
     assert om[160:190, 130:190].min() == 1  # the box
-    geo = obstacle_map(disp, 20.0, ground_from_geometry(disp, H_CAM, CY))
+    geo = obstacle_map(disp, 20.0, ground_from_geometry(disp, H_CAM, CY), S.obstacle_min_height_m,
+                       S.obstacle_max_height_m)
     assert (geo == om).mean() > 0.99
-    assert obstacle_map(disp, 20.0, None)[200:, :100].min() == 1  # without ground removal the floor is kept
+    kept = obstacle_map(disp, 20.0, None, S.obstacle_min_height_m, S.obstacle_max_height_m)
+    assert kept[200:, :100].min() == 1  # without ground removal the floor is kept
 
 
 def test_sgbm_floor_scene_end_to_end():

@@ -17,6 +17,7 @@ import re
 from dataclasses import dataclass
 from difflib import SequenceMatcher
 
+from ..config import SpeechConfig, field_default
 from ..types import Severity
 
 _WORD = re.compile(r"[\w']+", re.UNICODE)
@@ -55,8 +56,9 @@ class Utterance:
 class VoicePolicy:
     """Decide which messages to speak (see module doc)."""
 
-    def __init__(self, repeat_delay_s: float = 4.0, similarity_threshold: float = 0.85,
-                 interrupt_critical: bool = True):
+    def __init__(self, repeat_delay_s: float = field_default(SpeechConfig, "repeat_delay_s"),
+                 similarity_threshold: float = field_default(SpeechConfig, "similarity"),
+                 interrupt_critical: bool = field_default(SpeechConfig, "interrupt_critical")):
         self.repeat_delay_s = float(repeat_delay_s)
         self.similarity_threshold = float(similarity_threshold)
         self.interrupt_critical = interrupt_critical
@@ -102,7 +104,9 @@ class AnnouncementGate:
     same blocked situation. Advice while the way is open (a slight step, go slowly) is not spoken.
     """
 
-    def __init__(self, hold_s: float = 0.3, clear_hold_s: float = 2.5, reminder_s: float = 10.0):
+    def __init__(self, hold_s: float = field_default(SpeechConfig, "hold_s"),
+                 clear_hold_s: float = field_default(SpeechConfig, "clear_hold_s"),
+                 reminder_s: float = field_default(SpeechConfig, "reminder_s")):
         self.hold_s = float(hold_s)
         self.clear_hold_s = float(clear_hold_s)
         self.reminder_s = float(reminder_s)

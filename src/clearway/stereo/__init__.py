@@ -4,7 +4,7 @@ Public API::
 
     calib = load_calibration("calib.txt")          # KITTI / Middlebury / OpenCV YAML or JSON
     disp = compute_disparity(left, right, calib)   # -> clearway.types.Disparity (invalid masked)
-    dist = object_distances(detections, disp)      # (N,) metres, NaN = unknown
+    dist = object_distances(detections, disp, cfg.box_shrink, cfg.min_valid_px)  # (N,) m, NaN = unknown
 """
 
 from __future__ import annotations

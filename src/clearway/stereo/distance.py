@@ -61,7 +61,7 @@ def shrink_boxes(xyxy: np.ndarray, shrink: float, width: int, height: int) -> np
     return out.astype(np.int64)
 
 
-def box_disparities(disparity: Disparity, xyxy: np.ndarray, shrink: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def box_disparities(disparity: Disparity, xyxy: np.ndarray, shrink: float) -> tuple[np.ndarray, np.ndarray]:
     """Per box: median valid disparity (px, ``NaN`` if none) and the number of valid pixels."""
     h, w = disparity.values.shape
     boxes = shrink_boxes(xyxy, shrink, w, h)
@@ -75,8 +75,8 @@ def box_disparities(disparity: Disparity, xyxy: np.ndarray, shrink: float = 0.5)
     return med, count
 
 
-def object_distances(detections: Detections, disparity: Disparity, shrink: float = 0.5,
-                     min_valid_px: int = 20, *, return_stats: bool = False):
+def object_distances(detections: Detections, disparity: Disparity, shrink: float,
+                     min_valid_px: int, *, return_stats: bool = False):
     """Distance of each detection in metres (``NaN`` = unknown: fewer than ``min_valid_px`` valid pixels).
 
     With ``return_stats=True`` also returns ``(median_disparity_px, valid_count)`` arrays.
@@ -90,7 +90,7 @@ def object_distances(detections: Detections, disparity: Disparity, shrink: float
     return (dist, med, count) if return_stats else dist
 
 
-def box_depth_median(depth_m: np.ndarray, xyxy: np.ndarray, shrink: float = 0.5,
+def box_depth_median(depth_m: np.ndarray, xyxy: np.ndarray, shrink: float,
                      min_valid_px: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Median of finite, positive depths (e.g. LiDAR) inside the same shrunken boxes; ``(median_m, count)``."""
     depth_m = np.asarray(depth_m, np.float64)
@@ -110,7 +110,7 @@ def box_depth_median(depth_m: np.ndarray, xyxy: np.ndarray, shrink: float = 0.5,
 SIGMA_D_FLOOR_PX = 1.0 / 16.0
 
 
-def box_disparity_spread(disparity: Disparity, xyxy: np.ndarray, shrink: float = 0.5) -> np.ndarray:
+def box_disparity_spread(disparity: Disparity, xyxy: np.ndarray, shrink: float) -> np.ndarray:
     """Per box: robust spread ``1.4826 * MAD`` of the valid disparities in the shrunken box, px
     (at least :data:`SIGMA_D_FLOOR_PX`; ``NaN`` without valid pixels)."""
     h, w = disparity.values.shape

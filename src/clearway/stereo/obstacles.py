@@ -108,7 +108,7 @@ def height_above_ground(disparity: Disparity, ground: GroundLine) -> np.ndarray:
 
 
 def obstacle_map(disparity: Disparity, max_range_m: float, ground: GroundLine | None,
-                 min_height_m: float = 0.2, max_height_m: float = 2.5) -> np.ndarray:
+                 min_height_m: float, max_height_m: float) -> np.ndarray:
     """``H x W`` float32 map, 1 = obstacle: valid, nearer than ``max_range_m`` and (with a ground line)
     between ``min_height_m`` and ``max_height_m`` above the ground. Without a ground line every valid
     pixel in range counts (nothing can be removed)."""

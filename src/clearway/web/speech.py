@@ -19,6 +19,7 @@ import threading
 import time
 from dataclasses import dataclass
 
+from ..config import SpeechConfig, field_default
 from ..speech.backends import NullBackend, get_backend
 from ..speech.policy import VoicePolicy
 from ..types import Decision
@@ -54,8 +55,9 @@ def browser_speech(backend: str, repeat_delay_s: float, key: str = "browser_spee
 class BrowserSpeech:
     """Voice policy + backend + synthesis thread for one browser session (thread-safe)."""
 
-    def __init__(self, backend: str, repeat_delay_s: float, similarity: float = 0.85,
-                 interrupt_critical: bool = True):
+    def __init__(self, backend: str, repeat_delay_s: float,
+                 similarity: float = field_default(SpeechConfig, "similarity"),
+                 interrupt_critical: bool = field_default(SpeechConfig, "interrupt_critical")):
         self.backend_name = backend
         self.policy = VoicePolicy(repeat_delay_s=repeat_delay_s, similarity_threshold=similarity,
                                   interrupt_critical=interrupt_critical)
