@@ -94,7 +94,7 @@ def test_bad_options():
     path = shared_path("models", "FastestDet.onnx")
     with pytest.raises(ConfigError, match="not in the model's label map"):
         load_detector(path, classes=["person", "hovercraft"])
-    with pytest.raises(ConfigError, match="conf and iou"):
+    with pytest.raises(ConfigError, match="detector.conf"):  # the check is the config model's
         load_detector(path, conf=1.5)
     with pytest.raises(ModelError, match="unknown detector family"):
         load_detector(path, family="rcnn")

@@ -160,3 +160,10 @@ def test_fusion_settings_are_checked_when_the_config_is_loaded(bad, key):
     is built), so ``clearway run --set`` and the web app report it at once."""
     with pytest.raises(ConfigError, match=f"fusion.{key}"):
         C.load_config(overrides={"fusion": bad})
+
+
+def test_serial_link_default_rate_is_the_configs():
+    from clearway.io.outputs import SerialSink
+
+    default = inspect.signature(SerialSink).parameters["baudrate"].default
+    assert default == C.field_default(C.OutputConfig, "baudrate")

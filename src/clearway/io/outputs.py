@@ -337,8 +337,8 @@ class SerialSink(UdpSink):
 
     what = "serial link"
 
-    def __init__(self, device: str, baudrate: int = 115200, encode: Any = None, key: str | bytes | None = None,
-                 stream_id: int | None = None):
+    def __init__(self, device: str, baudrate: int = field_default(OutputConfig, "baudrate"), encode: Any = None,
+                 key: str | bytes | None = None, stream_id: int | None = None):
         serial = require("serial", "serial", "the serial grid output")
         self._lock_fd = lock_target(device, self.what)
         try:
