@@ -167,3 +167,10 @@ def test_serial_link_default_rate_is_the_configs():
 
     default = inspect.signature(SerialSink).parameters["baudrate"].default
     assert default == C.field_default(C.OutputConfig, "baudrate")
+
+
+def test_pipeline_concurrency_default_is_the_configs():
+    from clearway.pipeline import Pipeline
+
+    default = inspect.signature(Pipeline).parameters["concurrent"].default
+    assert default == C.field_default(C.PipelineConfig, "concurrent")

@@ -32,6 +32,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from .config import PipelineConfig, field_default
 from .numeric import NumericError, check_changed, check_field, snapshot
 from .types import FIELD_WRITERS, Action, Decision, Frame, FrameResult, ObstacleGrid, Severity, StageError
 
@@ -91,7 +92,7 @@ class Pipeline:
         reasoning: Sequence[Stage] = (),
         outputs: Sequence[Stage] = (),
         *,
-        concurrent: bool = True,
+        concurrent: bool = field_default(PipelineConfig, "concurrent"),
         config: Any = None,
         health: Any = None,
     ):
