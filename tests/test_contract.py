@@ -29,7 +29,7 @@ from clearway.types import (
     Zone,
 )
 
-from conftest import shared_path
+from support.paths import shared_path
 
 KITTI = ("data", "stereo", "kitti_object_000107")
 _OBJECTS = ("detections", "score_map", "depth", "disparity", "obstacle_map", "grid_raw", "grid", "decision")

@@ -641,7 +641,7 @@ class WarningLevel(OrderedVocabulary):
 
 @dataclass
 class HazardWarning:
-    """A warning about one hazard (``HazardWarning`` so as not to shadow the builtin ``Warning``).
+    """A warning about one hazard (a collision, a ground drop, lost perception), with its level.
 
     Attributes:
         kind: a :class:`WarningKind` (``"collision"``, ``"ground_drop"``); a user stage's own kind stays a

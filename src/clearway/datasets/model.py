@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
+from ..io.decode import IMAGE_SUFFIXES
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,15 @@ def image_size(path: Path) -> tuple[int, int] | None:
     if img is None:
         return None
     return int(img.shape[1]), int(img.shape[0])
+
+
+def sized_sample(image: Path, issues: list[Issue]) -> Sample | None:
+    """A :class:`Sample` of ``image`` with its size read from the file, or ``None`` (and an issue) if unreadable."""
+    size = image_size(image)
+    if size is None:
+        issues.append(Issue(image, 0, "unreadable image"))
+        return None
+    return Sample(image, *size)
 
 
 def find_image(folder: Path, stem: str) -> Path | None:

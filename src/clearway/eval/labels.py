@@ -28,9 +28,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..io.decode import IMAGE_SUFFIXES
 from ..metrics.navigation import DIRECTIONS
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm")
 
 
 def read_text(path: Path, what: str = "label file") -> str:
@@ -559,10 +558,6 @@ def _mb_depth(disp_path: Path, geo: StereoGeometry, mask_path: Path | None = Non
     if mask_path is not None and mask_path.is_file():
         z[_read_unchanged(mask_path, "mask") != 255] = np.nan
     return z
-
-
-def _kitti_lidar_variant(folder: Path, stem: str, variant: str) -> Path:
-    return folder / f"{stem}_{variant}.png"
 
 
 def _iter_subsets(path: Path) -> Iterator[Path]:

@@ -1,4 +1,4 @@
-"""Micro-benchmarks of the grid (issue #4 target: 20 boxes onto 6x8 + smoothing < 10 us median).
+"""Micro-benchmarks of the grid (target: 20 boxes onto 6x8 + smoothing < 10 us median).
 
 Run: ``python -c "from clearway.grid import benchmarks as b; [print(r) for r in b.run()]"``.
 The baseline is a straightforward per-cell Python reference (loops over cells and boxes,
@@ -67,7 +67,8 @@ def run(quick: bool = False) -> list[BenchRow]:
     st = measure(fast, runs=runs, warmup=500)
     rows_out = [BenchRow("grid.project+smooth 20 boxes 6x8", st, baseline="per-cell Python reference",
                          ratio=base.median / st.median, target_ms=TARGET_MS,
-                         note=f"reference median {base.median * 1e3:.1f} us; seed Table II desktop 0.11 + ~0.01 ms")]
+                         note=f"reference median {base.median * 1e3:.1f} us; "
+                              "seed 000 Table II desktop 0.11 + ~0.01 ms")]
     rows_out.append(BenchRow("grid.project 20 boxes 6x8",
                              measure(lambda: project_boxes(boxes, size, rows, cols, gc.min_overlap),
                                      runs=runs, warmup=500)))

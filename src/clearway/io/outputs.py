@@ -16,7 +16,7 @@ has ``schema`` (version), ``kind``, ``run_id`` and ``wall_time`` (Unix seconds):
 
 The stage is thread-safe: the run loop's watchdog writes events from its own thread.
 
-Fail-safe rules (issue #15):
+Fail-safe rules (docs/reliability.md):
 
 * **every frame sends a link message**, and it is an all-blocked ``STOP`` with the
   ``FAIL_SAFE`` flag whenever the frame has an error, no grid or a safe-stop decision (the
@@ -53,6 +53,7 @@ import numpy as np
 
 from ..config import GridConfig, OutputConfig, field_default
 from ..errors import OutputError, require
+from ..serialise import json_default, jsonable
 from ..types import SCHEMA_VERSION, Action, Decision, FrameResult, ObstacleGrid, StageError
 
 
@@ -129,31 +130,6 @@ def has_display() -> bool:
     return True
 
 
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
-
-
-def _clean(obj: Any) -> Any:
-    """A strictly JSON-valid copy: non-finite floats -> None, unknown objects -> str."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.ndarray, np.generic, Path)):
-        return _clean(_json_default(obj))
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if obj is None or isinstance(obj, (str, int, bool)):
-        return obj
-    return str(obj)
-
-
 # --------------------------------------------------------------------------- sinks
 
 
@@ -171,9 +147,9 @@ class JsonlSink:
         if self._fh is None:
             raise OutputError(f"JSONL output {self.path} is closed")
         try:
-            line = json.dumps(record, default=_json_default, allow_nan=False, separators=(",", ":"))
+            line = json.dumps(record, default=json_default, allow_nan=False, separators=(",", ":"))
         except (ValueError, TypeError):  # a stage put NaN or an odd object into extras: keep the record
-            line = json.dumps(_clean(record), allow_nan=False, separators=(",", ":"))
+            line = json.dumps(jsonable(record), allow_nan=False, separators=(",", ":"))
         self._fh.write(line + "\n")
         self._fh.flush()
 
@@ -670,7 +646,9 @@ class OutputsStage:
 
 
 def check_config(config: Any) -> None:
-    """Check every configured output can be written, without opening sinks (raises :class:`OutputError`)."""
+    """Check every configured output can be written, without opening sinks (raises :class:`OutputError`).
+
+    The bridges (MCAP, Foxglove, MAVLink, ROS 2) are checked by :func:`clearway.bridges.stage.check_config`."""
     out = config.output
     if out.video:
         check_writable(out.video, "video")
@@ -680,11 +658,6 @@ def check_config(config: Any) -> None:
         parse_host_port(out.udp)
     if out.udp and out.serial:
         raise OutputError("choose one grid link: output.udp or output.serial, not both")
-    bridges = getattr(config, "bridges", None)
-    if bridges is not None and bridges.requested:  # MCAP / Foxglove / MAVLink / ROS 2 node targets and extras
-        from ..bridges.stage import check_config as check_bridges
-
-        check_bridges(config)
     if out.udp or out.serial:
         link_key(out)
 

@@ -41,9 +41,8 @@ import numpy as np
 
 from ..errors import SourceError
 from ..types import Frame
-from .decode import DEFAULT_MAX_PIXELS, check_pixels, decode_image
+from .decode import DEFAULT_MAX_PIXELS, IMAGE_SUFFIXES, check_pixels, decode_image
 
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp")
 _DEFAULT_PORTS = {"rtsp": 554, "rtsps": 322, "rtmp": 1935, "http": 80, "https": 443}
 
@@ -92,6 +91,12 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     import cv2
 
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+
+def prepare_image(image: np.ndarray, target_width: int | None, grayscale: bool = False) -> np.ndarray:
+    """The pre-processing of every source frame: :func:`resize_to_width`, then :func:`to_gray` if ``grayscale``."""
+    image = resize_to_width(image, target_width)
+    return to_gray(image) if grayscale else image
 
 
 def split_side_by_side(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -198,7 +203,7 @@ def parse_spec(spec: str | int | os.PathLike[str]) -> SourceSpec:
     elif len(parsed.scheme) > 1 and "://" in text:
         raise SourceError(f"unsupported URL scheme '{parsed.scheme}' in {text}; use one of {', '.join(STREAM_SCHEMES)}")
     if any(ch in text for ch in "*?["):
-        paths = sorted(Path(p) for p in _glob.glob(text) if p.lower().endswith(IMAGE_EXTENSIONS))
+        paths = sorted(Path(p) for p in _glob.glob(text) if p.lower().endswith(IMAGE_SUFFIXES))
         if not paths:
             raise SourceError(f"no images match {text}")
         return SourceSpec("images", paths, text)
@@ -206,11 +211,11 @@ def parse_spec(spec: str | int | os.PathLike[str]) -> SourceSpec:
     if not path.exists():
         raise SourceError(f"source not found: {path}")
     if path.is_dir():
-        paths = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS)
+        paths = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not paths:
-            raise SourceError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) in folder {path}")
+            raise SourceError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in folder {path}")
         return SourceSpec("images", paths, str(path))
-    if path.suffix.lower() in IMAGE_EXTENSIONS:
+    if path.suffix.lower() in IMAGE_SUFFIXES:
         return SourceSpec("images", [path], str(path))
     return SourceSpec("video", path, str(path))
 
@@ -377,12 +382,9 @@ class Source:
         else:
             left, right = raw, None
         raw_size = None if left is None else (int(left.shape[1]), int(left.shape[0]))
-        left = resize_to_width(left, self.target_width)
+        left = prepare_image(left, self.target_width, self.grayscale)
         if right is not None:
-            right = resize_to_width(right, self.target_width)
-        if self.grayscale:
-            left = to_gray(left)
-            right = None if right is None else to_gray(right)
+            right = prepare_image(right, self.target_width, self.grayscale)
         return Frame(left, index=index, timestamp=timestamp, right=right, source=self.name, raw_size=raw_size,
                      decode_error=damage, live=self.live)
 
