@@ -9,7 +9,9 @@ import pytest
 from clearway.config import load_config
 from clearway.errors import ConfigError, InputError
 from clearway.pipeline import Pipeline
-from clearway.reasoning.floor import floor_check, free_height, obstacle_mask
+from clearway.reasoning import floor
+from clearway.reasoning.floor import free_height, obstacle_mask
+from clearway.reasoning.stage import floor_of
 from clearway.types import Action, Frame
 
 from support.paths import shared_path
@@ -20,6 +22,17 @@ WALK = ("data", "video", "shakib75bd_test_video2.mp4")
 @pytest.fixture(autouse=True)
 def _models(monkeypatch):
     monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))
+
+
+def floor_check(image: np.ndarray, **settings):
+    """The floor check with the config's defaults, ``settings`` overriding some (e.g. ``horizon_y``)."""
+    if not settings:
+        return floor_of(image, load_config().reasoning)
+    cfg = load_config().reasoning
+    args = dict(rows=cfg.floor_rows, horizon_y=cfg.floor_horizon_y, max_vertical=cfg.floor_max_vertical,
+                min_gradient=cfg.floor_min_gradient, bins=cfg.floor_bins, rare=cfg.floor_rare,
+                min_saturation=cfg.floor_min_saturation, zone_left=cfg.zone_left, zone_right=cfg.zone_right)
+    return floor.floor_check(image, **{**args, **settings})
 
 
 def walk_frames(indices, width: int = 320) -> dict[int, np.ndarray]:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..config import FusionConfig
 from ..errors import ConfigError, InputError
 from ..pipeline import timer
-from ..types import FrameResult
+from ..types import FrameResult, ProposalKey
 from .estimator import DepthEstimator, load_depth_estimator
 from .forward_path import decide_forward
 from .fusion import fuse, rasterize_detections
@@ -40,12 +41,8 @@ class FusionStage:
 
     name = "fusion"
 
-    def __init__(self, cfg: Any):
-        self.cfg = cfg
-        if cfg.clip_low >= cfg.clip_high:
-            raise ConfigError(f"fusion.clip_low ({cfg.clip_low}) must be below fusion.clip_high ({cfg.clip_high})")
-        if cfg.blur % 2 == 0:
-            raise ConfigError(f"fusion.blur must be odd, got {cfg.blur}")
+    def __init__(self, cfg: FusionConfig):
+        self.cfg = cfg  # validated by FusionConfig (clip_low < clip_high, odd blur)
 
     def __call__(self, result: FrameResult) -> None:
         if result.depth is None:
@@ -62,7 +59,7 @@ class FusionStage:
         with timer(result, "fusion.decide"):
             fp = decide_forward(fused.obstacle_map, depth.uncertainty, tau_nav=cfg.tau_nav, tau_conf=cfg.tau_conf)
         result.obstacle_map = fused.obstacle_map
-        result.proposals["forward_path"] = fp.decision
+        result.proposals[ProposalKey.FORWARD_PATH] = fp.decision
         result.extras["forward_path"] = fp.to_dict() | {"confident": round(float(fused.confident.mean()), 4)}
 
 

@@ -16,8 +16,8 @@ from ..config import ReasoningConfig
 from ..timing import BenchRow, measure
 from ..types import Decision, DepthMap, Detections, HazardWarning
 from .engine import decide
-from .floor import floor_check
 from .hazard import ground_plane_check, seed_ground_check
+from .stage import floor_of
 from .zones import classify
 
 TARGET_MS = 0.2
@@ -56,14 +56,16 @@ def run(quick: bool = False) -> list[BenchRow]:
                  ratio=base.median / full.median, target_ms=TARGET_MS,
                  note="classify (centre sampling) + decide, ground check excluded"),
     ]
-    seed_stats = measure(lambda: seed_ground_check(depth.nearness), runs=runs // 4, warmup=warmup // 4)
+    seed_stats = measure(lambda: seed_ground_check(depth.nearness, cfg.hazard_threshold, cfg.hazard_stride),
+                         runs=runs // 4, warmup=warmup // 4)
     rows.append(BenchRow("reasoning.ground seed 640x480", seed_stats, note="seed 002 §3.4 strip medians"))
-    plane = measure(lambda: ground_plane_check(depth.nearness), runs=runs // 4, warmup=warmup // 4)
+    plane = measure(lambda: ground_plane_check(depth.nearness, cfg.plane_threshold, cfg.hazard_stride),
+                    runs=runs // 4, warmup=warmup // 4)
     rows.append(BenchRow("reasoning.ground plane 640x480", plane, baseline="reasoning.ground seed 640x480",
                          ratio=seed_stats.median / plane.median, note="ground-plane consistency variant"))
     rng = np.random.default_rng(1)
     img = cv2_blur(rng.integers(0, 256, (180, 320, 3), dtype=np.uint8))
-    floor = measure(lambda: floor_check(img), runs=runs // 4, warmup=warmup // 4)
+    floor = measure(lambda: floor_of(img, cfg), runs=runs // 4, warmup=warmup // 4)
     rows.append(BenchRow("reasoning.floor 320x180", floor, baseline="reasoning.step 20 objects",
                          ratio=full.median / floor.median, note="appearance-based floor check, 3 zones (mcu preset)"))
     return rows

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..types import Action, Decision, Severity
+from ..types import Action, Decision, ProposalKey, Severity
 
 ZONES = ("left", "center", "right")
 _TAN_67_5 = math.tan(math.radians(67.5))  # |gx| > tan(67.5) |gy|: gradient within 22.5 deg of horizontal
@@ -102,10 +102,10 @@ class FloorCheck:
                f"right {'floor' if self.right.floor else self.right.reason}")
         sides = [(z.free, a) for z, a in ((self.left, Action.TURN_LEFT), (self.right, Action.TURN_RIGHT)) if z.floor]
         if not sides:
-            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, "floor")
+            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, ProposalKey.FLOOR)
         action = max(sides, key=lambda s: s[0])[1]
         msg = "Obstacle ahead. Turn left." if action is Action.TURN_LEFT else "Obstacle ahead. Turn right."
-        return Decision(action, msg, why, Severity.WARNING, "floor")
+        return Decision(action, msg, why, Severity.WARNING, ProposalKey.FLOOR)
 
 
 def _columns(width: int, zone_left: float, zone_right: float) -> list[tuple[int, int]]:
@@ -166,10 +166,9 @@ def free_height(obstacles: np.ndarray, run_px: int = 3) -> np.ndarray:
     return np.where(any_, lowest_from_bottom / h, 1.0).astype(np.float32)
 
 
-def floor_check(image: np.ndarray, rows: tuple[float, float] = (0.8, 1.0), horizon_y: float = 0.5,
-                max_vertical: float = 0.5, min_gradient: float = 1.0, bins: int = 32, rare: float = 0.01,
-                min_saturation: int = 30, run_px: int = 3, zone_left: float = 0.33,
-                zone_right: float = 0.66) -> FloorCheck:
+def floor_check(image: np.ndarray, rows: tuple[float, float], horizon_y: float, max_vertical: float,
+                min_gradient: float, bins: int, rare: float, min_saturation: int, *, zone_left: float,
+                zone_right: float, run_px: int = 3) -> FloorCheck:
     """The floor check of one frame (see module doc). ``image``: ``H x W x 3`` BGR or ``H x W`` grey,
     uint8."""
     import cv2

@@ -24,7 +24,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..types import Action, Decision, Severity
+from ..types import Action, Decision, ProposalKey, Severity
+
+RULE = ProposalKey.NEARFIELD.value
 
 
 @dataclass(frozen=True)
@@ -56,15 +58,14 @@ class NearField:
         free = [(s, a) for s, a in ((self.left, Action.TURN_LEFT), (self.right, Action.TURN_RIGHT))
                 if s == s and s < self.share]
         if not free:
-            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, "nearfield")
+            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, RULE)
         action = min(free, key=lambda x: x[0])[1]
         msg = "Obstacle ahead. Turn left." if action is Action.TURN_LEFT else "Obstacle ahead. Turn right."
-        return Decision(action, msg, why, Severity.WARNING, "nearfield")
+        return Decision(action, msg, why, Severity.WARNING, RULE)
 
 
-def near_shares(metric_m: np.ndarray, range_m: float = 2.0, rows: tuple[float, float] = (0.35, 0.65),
-                zone_left: float = 0.33, zone_right: float = 0.66, min_valid: float = 0.5
-                ) -> tuple[float, float, float]:
+def near_shares(metric_m: np.ndarray, range_m: float, rows: tuple[float, float], zone_left: float,
+                zone_right: float, min_valid: float = 0.5) -> tuple[float, float, float]:
     """``(left, center, right)`` share of known band pixels nearer than ``range_m`` (``NaN`` when under
     ``min_valid`` of a zone's pixels are known)."""
     z = np.asarray(metric_m, dtype=np.float32)
@@ -86,9 +87,8 @@ def near_shares(metric_m: np.ndarray, range_m: float = 2.0, rows: tuple[float, f
     return out[0], out[1], out[2]
 
 
-def nearfield_check(metric_m: np.ndarray, range_m: float = 2.0, share: float = 0.25,
-                    rows: tuple[float, float] = (0.35, 0.65), zone_left: float = 0.33,
-                    zone_right: float = 0.66) -> NearField:
+def nearfield_check(metric_m: np.ndarray, range_m: float, share: float, rows: tuple[float, float],
+                    zone_left: float, zone_right: float) -> NearField:
     """The near-field check of one frame (see module doc)."""
     left, center, right = near_shares(metric_m, range_m, rows, zone_left, zone_right)
     return NearField(left, center, right, float(range_m), float(share))

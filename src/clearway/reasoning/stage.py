@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from ..pipeline import timer
-from ..types import Decision, FrameResult
+from ..types import Decision, FrameResult, ProposalKey
 from .engine import DecisionStabiliser, decide
-from .floor import floor_check
+from .floor import FloorCheck, floor_check
 from .hazard import GroundCheck, ground_check
 from .messages import Messages
 from .nearfield import nearfield_check
 from .zones import classify
+
+if TYPE_CHECKING:
+    from ..config import ReasoningConfig
 
 
 class ReasoningStage:
@@ -92,16 +96,14 @@ class ReasoningStage:
                                        cfg.nearfield_rows, cfg.zone_left, cfg.zone_right)
             result.extras["nearfield"] = near.to_dict()
             if self._near_confirmed(near.blocked, result.frame.timestamp):
-                result.proposals["nearfield"] = near.proposal()
+                result.proposals[ProposalKey.NEARFIELD] = near.proposal()
         if cfg.floor:
             with timer(result, "reasoning.floor"):
-                floor = floor_check(result.frame.image, cfg.floor_rows, cfg.floor_horizon_y, cfg.floor_max_vertical,
-                                    cfg.floor_min_gradient, cfg.floor_bins, cfg.floor_rare, cfg.floor_min_saturation,
-                                    zone_left=cfg.zone_left, zone_right=cfg.zone_right)
+                floor = floor_of(result.frame.image, cfg)
             result.extras["floor"] = floor.to_dict()
             proposal = floor.proposal()
             if proposal is not None:
-                result.proposals["floor"] = proposal
+                result.proposals[ProposalKey.FLOOR] = proposal
         with timer(result, "reasoning.zones"):
             objects = classify(result.detections, result.depth, result.frame.width, cfg, result.frame.height)
         if result.detections is not None and len(result.detections):
@@ -120,3 +122,10 @@ def build(config) -> ReasoningStage | None:
     if section is None or not section.enabled:
         return None
     return ReasoningStage(section)
+
+
+def floor_of(image, cfg: ReasoningConfig) -> FloorCheck:
+    """:func:`floor_check` of ``image`` with the ``reasoning.floor*`` and zone settings of ``cfg``."""
+    return floor_check(image, cfg.floor_rows, cfg.floor_horizon_y, cfg.floor_max_vertical, cfg.floor_min_gradient,
+                       cfg.floor_bins, cfg.floor_rare, cfg.floor_min_saturation,
+                       zone_left=cfg.zone_left, zone_right=cfg.zone_right)
