@@ -55,7 +55,7 @@ def test_orders():
     assert Tier.FAR < Tier.MEDIUM < Tier.NEAR and Tier.NEAR > "far"  # by proximity, not alphabetically
     with pytest.raises(TypeError, match="unknown"):
         _ = Tier.UNKNOWN < Tier.NEAR  # unknown is not on the scale (never far)
-    assert [k.value for k in ProposalKey] == ["nearfield", "forward_path", "grid_direction"]
+    assert [k.value for k in ProposalKey] == ["nearfield", "floor", "forward_path", "grid_direction"]
 
 
 def test_warning_kinds_are_typed():

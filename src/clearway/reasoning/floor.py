@@ -102,10 +102,10 @@ class FloorCheck:
                f"right {'floor' if self.right.floor else self.right.reason}")
         sides = [(z.free, a) for z, a in ((self.left, Action.TURN_LEFT), (self.right, Action.TURN_RIGHT)) if z.floor]
         if not sides:
-            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, ProposalKey.FLOOR)
+            return Decision(Action.STOP, "Path blocked. Stop.", why, Severity.WARNING, ProposalKey.FLOOR.value)
         action = max(sides, key=lambda s: s[0])[1]
         msg = "Obstacle ahead. Turn left." if action is Action.TURN_LEFT else "Obstacle ahead. Turn right."
-        return Decision(action, msg, why, Severity.WARNING, ProposalKey.FLOOR)
+        return Decision(action, msg, why, Severity.WARNING, ProposalKey.FLOOR.value)
 
 
 def _columns(width: int, zone_left: float, zone_right: float) -> list[tuple[int, int]]:
