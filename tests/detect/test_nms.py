@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from clearway.detect.benchmarks import reference_decode, synthetic_head
+from clearway.bench.micro.detect import reference_decode, synthetic_head
 from clearway.detect.nms import decode_yolo, nms
 
 

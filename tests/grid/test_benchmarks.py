@@ -1,6 +1,6 @@
 """The grid micro-benchmark runs and reports against its per-cell reference (no timing assertion)."""
 
-from clearway.grid import benchmarks
+from clearway.bench.micro import grid as benchmarks
 
 
 def test_benchmark_rows_quick():

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from clearway.bench.micro.grid import reference_project
 from clearway.grid import block_reduce, cell_nearest, project_boxes, project_dense
-from clearway.grid.benchmarks import reference_project
 
 from support.paths import shared_path
 

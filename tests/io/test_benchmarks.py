@@ -1,6 +1,6 @@
 import pytest
 
-from clearway.io import benchmarks
+from clearway.bench.micro import io as benchmarks
 
 from support.paths import shared_path
 

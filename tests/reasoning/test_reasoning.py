@@ -382,7 +382,7 @@ def test_build_respects_enabled():
 
 
 def test_benchmark_rows():
-    from clearway.reasoning import benchmarks
+    from clearway.bench.micro import reasoning as benchmarks
 
     rows = benchmarks.run(quick=True)
     names = [r.name for r in rows]

@@ -1,2 +1,3 @@
-"""Benchmarks: the whole pipeline per stage (``pipeline_bench``) and the concept micro-benchmarks
-(``micro``). Used by ``clearway bench``."""
+"""Benchmarks: the whole pipeline per stage (``pipeline_bench``), the concept micro-benchmarks
+(``micro.<concept>``: detect, grid, depth, stereo, reasoning, geometry, io) and the run-loop soak
+(``soak``). Used by ``clearway bench``."""

@@ -4,8 +4,8 @@ corridor and time to collision from scale change. Conventions in :mod:`clearway.
 
 Modules: ``camera`` (model, config), ``horizon`` (vanishing point / object cues, smoothing), ``ground``
 (contact-row distance), ``priors`` (class sizes), ``combine`` (inverse variance), ``position`` (per-object
-X/Y/Z + sigma, footprint), ``corridor`` (in path), ``ttc`` (scale change), ``stage`` (pipeline stage),
-``benchmarks``.
+X/Y/Z + sigma, footprint), ``corridor`` (in path), ``ttc`` (scale change), ``stage`` (pipeline stage);
+its micro-benchmark is :mod:`clearway.bench.micro.geometry`.
 """
 
 from .camera import CameraModel, camera_from_config

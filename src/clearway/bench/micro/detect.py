@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..timing import BenchRow, measure
-from .nms import decode_yolo, xywh_to_xyxy
+from ...detect.nms import decode_yolo, xywh_to_xyxy
+from ...timing import BenchRow, measure
 
 FIXTURES = {
     "yolo_tflite_int8": "yolov8n_full_integer_quant.tflite",
@@ -107,7 +107,7 @@ def run(quick: bool = False) -> list[BenchRow]:
                          ratio=base.median / ours.median, target_ms=1.5,
                          note=f"{pred.shape[1]} candidates, 80 classes, conf 0.25, iou 0.45"))
     rows.append(BenchRow("detect.yolo_decode_nms_8400.reference", base, note="baseline of the row above"))
-    from .factory import load_detector
+    from ...detect.factory import load_detector
 
     image = _frame()
     fam_runs = max(runs // 10, 10)

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import StereoConfig, load_config
-from ..timing import BenchRow, Stats, measure
-from ..types import Detections, Frame
+from ...config import StereoConfig, load_config
+from ...timing import BenchRow, Stats, measure
+from ...types import Detections, Frame
 
 W, H, ND = 640, 360, 64
 F_PX, B_M = 500.0, 0.12
@@ -95,9 +95,9 @@ def interleaved(fns: dict[str, object], runs: int, warmup: int) -> dict[str, Sta
 
 def sgbm_reference_rows(left: np.ndarray, right: np.ndarray, runs: int, warmup: int) -> list[BenchRow]:
     """Plain SGBM vs the default filters (and variants), and the learned backends, at 640x360 / 64."""
-    from ..errors import ClearwayError
-    from .disparity import StereoMatcher, plain_sgbm
-    from .learned import LearnedMatcher
+    from ...errors import ClearwayError
+    from ...stereo.disparity import StereoMatcher, plain_sgbm
+    from ...stereo.learned import LearnedMatcher
 
     cfg = StereoConfig(num_disparities=ND)
     fns = {"plain": lambda: plain_sgbm(left, right, ND)}
@@ -134,9 +134,9 @@ def sgbm_reference_rows(left: np.ndarray, right: np.ndarray, runs: int, warmup: 
 
 
 def run(quick: bool = False) -> list[BenchRow]:
-    from .disparity import StereoMatcher
-    from .distance import object_distances
-    from .stage import build_collision, build_disparity, build_distance
+    from ...stereo.disparity import StereoMatcher
+    from ...stereo.distance import object_distances
+    from ...stereo.stage import build_collision, build_disparity, build_distance
 
     runs, warmup = (8, 2) if quick else (40, 5)
     left, right = synthetic_pair()
@@ -165,7 +165,7 @@ def run(quick: bool = False) -> list[BenchRow]:
                                  "collision": {"enabled": True, "speed_mps": 10.0}})
     frames = [Frame(left, index=i, timestamp=i / 30, right=right) for i in range(4)]
 
-    from ..pipeline import FunctionStage, Pipeline
+    from ...pipeline import FunctionStage, Pipeline
 
     def fake_detector(result):
         result.detections = _boxes(10)
@@ -174,7 +174,7 @@ def run(quick: bool = False) -> list[BenchRow]:
                     [build_collision(cfg)], concurrent=False)
     rows += _pipeline_rows(pipe, frames, runs, "stereo.e2e", "fixed boxes, no detector")
 
-    from ..detect.stage import build as build_detector
+    from ...detect.stage import build as build_detector
 
     try:
         det_cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(

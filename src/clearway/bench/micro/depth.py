@@ -24,14 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from ..timing import BenchRow, Stats, measure
+from ...timing import BenchRow, Stats, measure
 
 SEED_OVERHEAD = 0.15
 
 
 def _model(name: str, filename: str) -> Path | None:
-    from ..errors import ClearwayError
-    from ..models import resolve_model
+    from ...errors import ClearwayError
+    from ...models import resolve_model
 
     try:
         return Path(resolve_model(name))
@@ -56,7 +56,7 @@ def _detector(threads: int) -> Any:
     path = _model("clearway-yolov8n-int8-tflite", "yolov8n_full_integer_quant.tflite")
     if path is None:
         return None
-    from ..detect import load_detector
+    from ...detect import load_detector
 
     return load_detector(path, threads=threads)
 
@@ -75,11 +75,11 @@ def _interleaved(tasks: dict[Any, Any], runs: int, warmup: int) -> dict[Any, Sta
 
 def run(quick: bool = False) -> list[BenchRow]:
     """Benchmark rows (see the module docstring)."""
-    from ..config import FusionConfig
-    from ..pipeline import FunctionStage, Pipeline
-    from ..types import Frame, FrameResult
-    from .estimator import load_depth_estimator
-    from .stage import DepthStage, FusionStage
+    from ...config import FusionConfig
+    from ...depth.estimator import load_depth_estimator
+    from ...depth.stage import DepthStage, FusionStage
+    from ...pipeline import FunctionStage, Pipeline
+    from ...types import Frame, FrameResult
 
     fd = _model("clearway-fastdepth-224", "fast_depth_224.tflite")
     if fd is None:

@@ -14,7 +14,7 @@ run loop (``clearway.io.run``: the prefetching file source, the pipeline, MP4 + 
 the same video; the difference is what reading and writing really add once decoding runs on its
 own thread (target: under 10 % of ``io.run.pipeline``).
 
-Run: ``python -c "from clearway.io import benchmarks as b; [print(r) for r in b.run()]"``.
+Run: ``python -c "from clearway.bench.micro import io as b; [print(r) for r in b.run()]"``.
 """
 
 from __future__ import annotations
@@ -27,14 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from ..timing import BenchRow, Stats, measure
+from ...timing import BenchRow, Stats, measure
 
 VIDEO = ("data", "video", "shakib75bd_test_video2.mp4")
 MODEL = ("models", "yolov8n_int8.onnx")
 
 
 def _fixtures() -> Path:
-    default = Path(__file__).resolve().parents[3].parent / "shared"
+    default = Path(__file__).resolve().parents[4].parent / "shared"
     return Path(os.environ.get("CLEARWAY_FIXTURES", default))
 
 
@@ -46,7 +46,7 @@ class _Cycle:
         self._open()
 
     def _open(self) -> None:
-        from .sources import open_source
+        from ...io.sources import open_source
 
         self.src = open_source(self.path, self.cfg)
         self.it = self.src.frames()
@@ -86,7 +86,7 @@ def _reference(model: Path) -> Any:
 
 
 def _result(frame: Any) -> Any:
-    from ..types import Action, Decision, Detections, FrameResult, ObstacleGrid
+    from ...types import Action, Decision, Detections, FrameResult, ObstacleGrid
 
     occ = np.zeros((6, 8), bool)
     occ[3:, 2:5] = True
@@ -100,11 +100,11 @@ def _run_loop_rows(video: Path, n: int) -> list[BenchRow]:
     """``io.run.pipeline`` (pre-decoded frames) vs ``io.run.with_io`` (the real run loop), per frame."""
     import time
 
-    from ..config import load_config, with_overrides
-    from ..errors import ClearwayError
-    from ..pipeline import Pipeline
-    from .runner import run as run_loop
-    from .sources import open_source
+    from ...config import load_config, with_overrides
+    from ...errors import ClearwayError
+    from ...io.runner import run as run_loop
+    from ...io.sources import open_source
+    from ...pipeline import Pipeline
 
     os.environ.setdefault("CLEARWAY_MODEL_PATH", str(_fixtures() / "models"))
     try:
@@ -139,8 +139,8 @@ def _run_loop_rows(video: Path, n: int) -> list[BenchRow]:
 
 def run(quick: bool = False) -> list[BenchRow]:
     """Rows ``io.read``, ``io.write``, ``io.process_ref`` and ``io.read+write`` (vs ``io.process_ref``)."""
-    from ..config import SourceConfig
-    from .outputs import JsonlSink, OutputsStage, VideoSink
+    from ...config import SourceConfig
+    from ...io.outputs import JsonlSink, OutputsStage, VideoSink
 
     video, model = _fixtures().joinpath(*VIDEO), _fixtures().joinpath(*MODEL)
     if not video.exists() or not model.exists():

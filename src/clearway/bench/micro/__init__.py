@@ -1,7 +1,7 @@
-"""Collect the concept micro-benchmarks (``clearway.<pkg>.benchmarks.run(quick)``).
+"""The concept micro-benchmarks, one module per concept (``clearway.bench.micro.<concept>``).
 
-Each concept with a speed target provides ``run(quick: bool = False) -> list[BenchRow]``; a
-module that does not exist (yet) is skipped and reported as such.
+Each module provides ``run(quick: bool = False) -> list[BenchRow]``; :func:`collect` runs them in
+order for ``clearway bench --micro``. A module that does not exist is skipped and reported as such.
 """
 
 from __future__ import annotations
@@ -11,16 +11,16 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from ..timing import BenchRow
+from ...timing import BenchRow
 
 MODULES = (
-    "clearway.detect.benchmarks",
-    "clearway.grid.benchmarks",
-    "clearway.depth.benchmarks",
-    "clearway.stereo.benchmarks",
-    "clearway.reasoning.benchmarks",
-    "clearway.geometry.benchmarks",
-    "clearway.io.benchmarks",
+    "clearway.bench.micro.detect",
+    "clearway.bench.micro.grid",
+    "clearway.bench.micro.depth",
+    "clearway.bench.micro.stereo",
+    "clearway.bench.micro.reasoning",
+    "clearway.bench.micro.geometry",
+    "clearway.bench.micro.io",
 )
 
 
@@ -45,7 +45,7 @@ def collect(quick: bool = False, modules: Sequence[str] = MODULES) -> MicroResul
                 continue
             raise
         for row in mod.run(quick=quick):
-            out.rows.append((name.split(".")[1] if name.startswith("clearway.") else name, row))
+            out.rows.append((name.rsplit(".", 1)[-1], row))
     return out
 
 

@@ -1,6 +1,6 @@
 """Micro-benchmarks of the grid (target: 20 boxes onto 6x8 + smoothing < 10 us median).
 
-Run: ``python -c "from clearway.grid import benchmarks as b; [print(r) for r in b.run()]"``.
+Run: ``python -c "from clearway.bench.micro import grid as b; [print(r) for r in b.run()]"``.
 The baseline is a straightforward per-cell Python reference (loops over cells and boxes,
 a Python list buffer re-counted each frame), measured in the same call.
 """
@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..timing import BenchRow, measure
-from .projection import cell_edges, project_boxes, project_dense, project_score_map
-from .smoothing import TemporalSmoother
-from .wire import encode_message, pack_grid
+from ...grid.projection import cell_edges, project_boxes, project_dense, project_score_map
+from ...grid.smoothing import TemporalSmoother
+from ...grid.wire import encode_message, pack_grid
+from ...timing import BenchRow, measure
 
 TARGET_MS = 0.010  # 10 microseconds
 
@@ -79,13 +79,13 @@ def run(quick: bool = False) -> list[BenchRow]:
     dense = np.random.default_rng(2).random((480, 640)).astype(np.float32)
     rows_out.append(BenchRow("grid.project dense 640x480 -> 6x8 (share)",
                              measure(lambda: project_dense(dense, rows, cols), runs=50 if quick else 200, warmup=5)))
-    from ..types import ObstacleGrid
+    from ...types import ObstacleGrid
 
     og = ObstacleGrid(g)
     rows_out.append(BenchRow("grid.pack 6x8", measure(lambda: pack_grid(g), runs=runs // 4, warmup=50)))
     rows_out.append(BenchRow("grid.encode_message 6x8", measure(lambda: encode_message(og, 7), runs=runs // 4,
                                                                  warmup=50)))
-    from .wire import LinkEncoder
+    from ...grid.wire import LinkEncoder
 
     signed = LinkEncoder(key=bytes(32))
     rows_out.append(BenchRow("grid.LinkEncoder.encode 6x8 + HMAC", measure(lambda: signed.encode(og, 7),

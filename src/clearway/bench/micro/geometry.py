@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..timing import BenchRow, measure
+from ...timing import BenchRow, measure
 
 TARGET_MS = 0.2
 
@@ -55,11 +55,11 @@ def reference(cam, xyxy, names, priors, row_sigma, horizon_sigma, height_sigma, 
 
 
 def run(quick: bool = False) -> list[BenchRow]:
-    from ..config import load_config
-    from ..types import Detections, Frame, FrameResult
-    from .horizon import horizon_from_lines, horizon_from_objects
-    from .priors import HEIGHT_PRIORS
-    from .stage import GeometryStage
+    from ...config import load_config
+    from ...geometry.horizon import horizon_from_lines, horizon_from_objects
+    from ...geometry.priors import HEIGHT_PRIORS
+    from ...geometry.stage import GeometryStage
+    from ...types import Detections, Frame, FrameResult
 
     runs, warmup = (300, 30) if quick else (3000, 300)
     cfg = load_config(overrides=["camera.enabled=true", "camera.hfov_deg=70", "camera.height_m=1.5",
@@ -93,7 +93,7 @@ def run(quick: bool = False) -> list[BenchRow]:
     rows = [BenchRow("geometry.step 20 objects (stage, fixed horizon)", st, baseline="per-object Python reference",
                      ratio=base.median / st.median, target_ms=TARGET_MS,
                      note=f"reference median {base.median * 1e3:.1f} us (no TTC, no footprint limits, no Detections)")]
-    from .position import object_geometry
+    from ...geometry.position import object_geometry
 
     rows.append(BenchRow("geometry.object_geometry 20 objects",
                          measure(lambda: object_geometry(cam, xyxy, names), runs=runs, warmup=warmup)))

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import ReasoningConfig
-from ..timing import BenchRow, measure
-from ..types import Decision, DepthMap, Detections, HazardWarning
-from .engine import decide
-from .hazard import ground_plane_check, seed_ground_check
-from .zones import classify
+from ...config import ReasoningConfig
+from ...reasoning.engine import decide
+from ...reasoning.hazard import ground_plane_check, seed_ground_check
+from ...reasoning.zones import classify
+from ...timing import BenchRow, measure
+from ...types import Decision, DepthMap, Detections, HazardWarning
 
 TARGET_MS = 0.2
 
