@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, InputError
-from ..runtime import Session, TensorSpec
+from ..runtime import PixelQuantizer, Session, TensorSpec, pixel_quantizer, pixels_to_real
 from ..types import Detections, validate_image
 
 RELEVANT_CLASSES = ("person", "bicycle", "car", "motorcycle", "bus", "truck")
@@ -116,6 +116,11 @@ class Detector(ABC):
 
     family = ""
     dense = False
+    fast_io = True
+    """Exact fast paths of 8-bit models: feed the input's stored values straight from the pixels
+    (:func:`~clearway.runtime.pixel_quantizer`) and, for families with ``stored_outputs``, decode the
+    stored output codes; ``False`` takes the general float path (the same detections)."""
+    stored_outputs = False
 
     def __init__(self, session: Session | None, names: Mapping[int, str], options: DetectorOptions | None = None):
         self.session = session
@@ -167,10 +172,25 @@ class Detector(ABC):
     def preprocess(self, image_bgr: np.ndarray) -> Prepared:
         """Validate the frame and build the model inputs (real values)."""
 
+    def image_tensor(self, rgb: np.ndarray, scale: float = 1 / 255, offset: float = 0.0) -> np.ndarray:
+        """``H x W x 3`` uint8 model-size image -> the input tensor for ``pixel * scale + offset``:
+        its stored values where that is exact and ``fast_io`` is on, else float32 (``self.layout``)."""
+        spec = self.session.inputs[0]
+        quantizers: dict[tuple[float, float], PixelQuantizer | None] = self.__dict__.setdefault("_quantizers", {})
+        if (scale, offset) not in quantizers:
+            quantizers[(scale, offset)] = pixel_quantizer(spec, scale, offset)
+        q = quantizers[(scale, offset)] if self.fast_io else None
+        if q is None:
+            return to_float_image(rgb, spec, self.layout, scale, offset)
+        return q.tensor(rgb, self.layout)
+
     def infer(self, inputs: list[np.ndarray]) -> list[np.ndarray]:
-        """Run the model; returns dequantised float outputs."""
+        """Run the model on the inputs ``preprocess`` built (stored values when their dtype is the
+        tensor's storage dtype, else real values); outputs dequantised unless ``stored_outputs``."""
         assert self.session is not None
-        return self.session.run(inputs)
+        stored = all(s.quantized and np.asarray(x).dtype == s.dtype for x, s in zip(inputs, self.session.inputs))
+        return self.session.run(inputs, quantized_inputs=stored,
+                                quantized_outputs=self.fast_io and self.stored_outputs)
 
     @abstractmethod
     def decode(self, outputs: list[np.ndarray], prepared: Prepared) -> Detections:
@@ -212,12 +232,7 @@ class Detector(ABC):
 def to_float_image(image: np.ndarray, spec: TensorSpec, layout: str, scale: float = 1 / 255,
                    offset: float = 0.0) -> np.ndarray:
     """HxWx3 uint8 -> a ``[1, ...]`` float32 tensor in ``layout`` holding ``pixel * scale + offset``."""
-    x = image.astype(np.float32)
-    if scale != 1.0:
-        x *= scale
-    if offset:
-        x += offset
-    x = x[None]
+    x = pixels_to_real(image, scale, offset)[None]
     if layout == "nchw":
         x = x.transpose(0, 3, 1, 2)
     return np.ascontiguousarray(x)

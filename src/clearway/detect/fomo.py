@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import ModelError
 from ..runtime import Session
 from ..types import Detections
-from .base import Detector, DetectorOptions, Prepared, input_layout, to_float_image
+from .base import Detector, DetectorOptions, Prepared, input_layout
 
 
 class FomoDetector(Detector):
@@ -41,7 +41,7 @@ class FomoDetector(Detector):
         image = self.prepare_image(image_bgr)
         small = cv2.resize(image, self.input_hw[::-1], interpolation=cv2.INTER_AREA)
         rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
-        return Prepared([to_float_image(rgb, self.session.inputs[0], self.layout)], image.shape[:2])
+        return Prepared([self.image_tensor(rgb)], image.shape[:2])
 
     def decode(self, outputs: list[np.ndarray], prepared: Prepared) -> Detections:
         probs = np.asarray(outputs[0][0], np.float32)  # h x w x C

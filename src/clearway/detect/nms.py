@@ -51,19 +51,32 @@ def decode_yolo(pred: np.ndarray, conf: float = 0.25, iou: float = 0.45, max_det
     Returns ``xyxy`` (pixels of the model input), ``scores`` and ``class_id``.
     """
     pred = np.asarray(pred, np.float32)
-    cls = pred[4:]
+    ci, ai, scores = select_candidates(pred[4:], conf, multi_label)
+    return nms_candidates(pred[:4], ci, ai, scores, iou, max_det, box_scale, agnostic, max_candidates)
+
+
+def select_candidates(cls: np.ndarray, above: float | int, multi_label: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidates of a ``(nc, N)`` class-score block whose score is ``> above``: ``(class, anchor,
+    score)``; the best class per anchor, or every class above with ``multi_label``. Works on real
+    scores or, with ``above`` a code, on the stored codes of a quantised head."""
     if multi_label:
-        ci, ai = np.nonzero(cls > conf)
-        scores = cls[ci, ai]
-    else:
-        best = cls.max(0)
-        ai = np.nonzero(best > conf)[0]
-        ci = cls[:, ai].argmax(0)
-        scores = best[ai]
+        ci, ai = np.nonzero(cls > above)
+        return ci, ai, cls[ci, ai]
+    best = cls.max(0)
+    ai = np.nonzero(best > above)[0]
+    return cls[:, ai].argmax(0), ai, best[ai]
+
+
+def nms_candidates(box_rows: np.ndarray, ci: np.ndarray, ai: np.ndarray, scores: np.ndarray, iou: float = 0.45,
+                   max_det: int = 300, box_scale: float | tuple[float, float] = 1.0, agnostic: bool = False,
+                   max_candidates: int = 30000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rest of :func:`decode_yolo`: boxes (real ``cx, cy, w, h`` rows ``(4, N)``) of the candidates
+    ``ai``, scaled, to corners, then NMS. Returns ``xyxy``, ``scores`` and ``class_id``."""
     if len(scores) > max_candidates:
         top = np.argpartition(-scores, max_candidates)[:max_candidates]
         ci, ai, scores = ci[top], ai[top], scores[top]
-    boxes = pred[:4, ai].T
+    boxes = np.asarray(box_rows[:, ai], np.float32).T
     sx, sy = (box_scale, box_scale) if np.isscalar(box_scale) else box_scale
     if sx != 1.0 or sy != 1.0:
         boxes = boxes * np.array([sx, sy, sx, sy], np.float32)

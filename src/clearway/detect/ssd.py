@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ModelError
 from ..runtime import Session
 from ..types import Detections
-from .base import Detector, DetectorOptions, Prepared, input_layout, to_float_image
+from .base import Detector, DetectorOptions, Prepared, input_layout
 
 
 def output_roles(session: Session) -> dict[str, int]:
@@ -57,9 +57,9 @@ class SSDDetector(Detector):
         spec = self.session.inputs[0]
         if spec.quantized:
             scale, zp = float(np.ravel(spec.scale)[0]), float(np.ravel(spec.zero_point)[0])
-            x = to_float_image(rgb, spec, self.layout, scale, -zp * scale)
+            x = self.image_tensor(rgb, scale, -zp * scale)  # the pixels themselves (exact fast path)
         else:
-            x = to_float_image(rgb, spec, self.layout, 1 / 127.5, -1.0)
+            x = self.image_tensor(rgb, 1 / 127.5, -1.0)
         return Prepared([x], image.shape[:2])
 
     def decode(self, outputs: list[np.ndarray], prepared: Prepared) -> Detections:

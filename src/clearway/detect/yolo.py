@@ -11,21 +11,29 @@ Head layouts handled:
   score, class`` per row, pixels or normalised (same rule on the corner coordinates).
 
 Input: letterbox to the model size (pad 114, centred), RGB, ``/255``.
+
+8-bit models (full-integer TFLite): the input gets its stored values straight from the pixels
+(``(rgb ^ 0x80).view(int8)`` for scale 1/255, zero point -128; see
+:func:`clearway.runtime.pixel_quantizer`), and a per-tensor quantised head is decoded on its
+stored codes (:func:`decode_yolo_stored`): the class scores are thresholded as codes and only
+the surviving candidates' scores and boxes are dequantised. Both give the detections of the
+general float path exactly.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import partial
 
 import cv2
 import numpy as np
 
 from ..errors import ModelError
-from ..runtime import Session
+from ..runtime import Session, TensorSpec, code_values, dequantize
 from ..types import Detections
 from . import letterbox as lbx
-from .base import Detector, DetectorOptions, Prepared, input_layout, to_float_image
-from .nms import decode_yolo
+from .base import Detector, DetectorOptions, Prepared, input_layout
+from .nms import decode_yolo, nms_candidates, select_candidates
 
 
 def head_layout(shape: tuple[int, ...]) -> tuple[str, int]:
@@ -40,6 +48,36 @@ def head_layout(shape: tuple[int, ...]) -> tuple[str, int]:
     if b > 0:
         return "channels_last", b
     raise ModelError(f"cannot tell the YOLO head layout of {list(shape)}")
+
+
+def decode_yolo_stored(pred: np.ndarray, spec: TensorSpec, conf: float = 0.25, iou: float = 0.45, max_det: int = 300,
+                       box_scale: float | tuple[float, float] = 1.0, multi_label: bool = False,
+                       agnostic: bool = False, max_candidates: int = 30000
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`~clearway.detect.nms.decode_yolo` of a quantised head given as stored codes ``(4 + nc, N)``.
+
+    The same result as ``decode_yolo(dequantize(pred, spec), ...)``: a score passes ``> conf``
+    exactly when its code does (the real value of each code is compared once, as the float path
+    compares it), the best class of a code is that of its real value (values grow strictly with
+    the code), and only the candidates' scores and boxes are dequantised. Heads whose codes do
+    not order their values (:func:`~clearway.runtime.code_values` is ``None``) take the float path.
+    """
+    values = code_values(spec)
+    if values is None:
+        return decode_yolo(dequantize(pred, spec), conf, iou, max_det, box_scale, multi_label, agnostic,
+                           max_candidates)
+    lowest = int(np.iinfo(spec.dtype).min)
+    passing = np.flatnonzero(values > conf)
+    if len(passing) == 0:
+        return np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int64)
+    cls = pred[4:]
+    first = int(passing[0]) + lowest  # the smallest code whose value is > conf
+    if first == lowest:  # every code passes: compare in a wider type ("> lowest - 1")
+        cls = cls.astype(np.int16)
+    ci, ai, codes = select_candidates(cls, first - 1, multi_label)
+    scores = dequantize(codes.astype(spec.dtype), spec)
+    boxes = dequantize(pred[:4, ai], spec)
+    return nms_candidates(boxes, ci, np.arange(len(ai)), scores, iou, max_det, box_scale, agnostic, max_candidates)
 
 
 class YoloDetector(Detector):
@@ -67,12 +105,13 @@ class YoloDetector(Detector):
                 names = {i: names.get(i, f"class_{i}") for i in range(nc)}
         super().__init__(session, names, options)
         self.normalised: bool | None = None
+        self.stored_outputs = self.head != "nms" and code_values(session.outputs[0]) is not None
 
     def preprocess(self, image_bgr: np.ndarray) -> Prepared:
         image = self.prepare_image(image_bgr)
         padded, geom = lbx.letterbox(image, self.input_hw, center=True)
         rgb = cv2.cvtColor(padded, cv2.COLOR_BGR2RGB)
-        return Prepared([to_float_image(rgb, self.session.inputs[0], self.layout)], image.shape[:2], geom)
+        return Prepared([self.image_tensor(rgb)], image.shape[:2], geom)
 
     def decode(self, outputs: list[np.ndarray], prepared: Prepared) -> Detections:
         out = outputs[0][0]
@@ -86,9 +125,13 @@ class YoloDetector(Detector):
             scores, cls = rows[:, 4], rows[:, 5].astype(np.int64)
         else:
             pred = out if self.head == "channels_first" else out.T
+            spec = self.session.outputs[0]
+            stored = np.issubdtype(pred.dtype, np.integer) and spec.quantized
             if self.normalised is None:
-                self.normalised = bool(np.abs(pred[0:2]).max() <= 2.0)
+                span = dequantize(np.array([pred[0:2].min(), pred[0:2].max()]), spec) if stored else pred[0:2]
+                self.normalised = bool(np.abs(span).max() <= 2.0)
             scale = (w, h) if self.normalised else 1.0
-            xyxy, scores, cls = decode_yolo(pred, opts.conf, opts.iou, opts.max_det, scale,
-                                            multi_label=opts.multi_label)
+            decode = partial(decode_yolo_stored, spec=spec) if stored else decode_yolo
+            xyxy, scores, cls = decode(pred, conf=opts.conf, iou=opts.iou, max_det=opts.max_det, box_scale=scale,
+                                       multi_label=opts.multi_label)
         return Detections(lbx.to_source(xyxy, prepared.geometry), scores, cls, self.model_names)

@@ -39,13 +39,17 @@ class Session(ABC):
     @abstractmethod
     def _invoke(self, arrays: list[np.ndarray]) -> list[np.ndarray]: ...
 
-    def run(self, inputs: Sequence[np.ndarray] | Mapping[str, np.ndarray], raw: bool = False) -> list[np.ndarray]:
+    def run(self, inputs: Sequence[np.ndarray] | Mapping[str, np.ndarray], raw: bool = False, *,
+            quantized_inputs: bool = False, quantized_outputs: bool = False) -> list[np.ndarray]:
         """Run the model.
 
         Args:
             inputs: one array per input (or a name -> array mapping), real values
                 unless ``raw``; shapes must match the model's fixed dimensions.
             raw: pass inputs through and return outputs as stored (no (de)quantisation).
+            quantized_inputs: the inputs already hold the stored values (each array's dtype
+                must be its tensor's storage dtype); the outputs are still dequantised.
+            quantized_outputs: return the outputs as stored (the caller dequantises what it reads).
         """
         if isinstance(inputs, Mapping):
             try:
@@ -62,9 +66,12 @@ class Session(ABC):
             if x.ndim != len(spec.shape) or any(x.shape[i] != d for i, d in fixed):
                 raise InputError(f"{self.path.name}: input '{spec.name}' expects shape {list(spec.shape)}, "
                                  f"got {list(x.shape)}")
-            arrays.append(np.ascontiguousarray(x if raw else quantize(x, spec)))
+            if quantized_inputs and not raw and x.dtype != spec.dtype:
+                raise InputError(f"{self.path.name}: input '{spec.name}' given as stored values must be "
+                                 f"{np.dtype(spec.dtype).name}, got {x.dtype}")
+            arrays.append(np.ascontiguousarray(x if raw or quantized_inputs else quantize(x, spec)))
         outs = self._invoke(arrays)
-        return outs if raw else [dequantize(o, s) for o, s in zip(outs, self.outputs)]
+        return outs if raw or quantized_outputs else [dequantize(o, s) for o, s in zip(outs, self.outputs)]
 
     def describe(self) -> str:
         lines = [f"{self.path.name} ({self.backend})"]
