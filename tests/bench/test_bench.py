@@ -37,6 +37,17 @@ def test_bench_pipeline_stats_and_fps(tmp_path):
     assert r.peak_rss_mb > 10
     d = r.to_dict()
     assert json.dumps(d) and d["stages_ms"]["grid.smooth"]["n"] == 15
+    # the stage's overhead over its model, per frame: never below 1 (the inference is inside the stage)
+    over = r.over_inference["detector"]
+    assert over.n == 15 and over.min >= 1.0 and d["stage_over_inference"]["detector"]["n"] == 15
+    assert "stage / its inference" in pb.format_table([r]) and "| a | detector |" in pb.to_markdown([r], {"cpu": "t"})
+
+
+def test_stage_over_inference_per_frame():
+    t = {"detector": 12.0, "detector.inference": 10.0, "detector.preprocess": 1.0, "depth": 3.0,
+         "depth.inference": 2.0, "grid": 1.0, "x.y.inference": 1.0, "total": 15.0}
+    assert pb.stage_over_inference(t) == {"detector": pytest.approx(1.2), "depth": pytest.approx(1.5)}
+    assert pb.stage_over_inference({"depth.inference": 0.0, "depth": 1.0}) == {}
 
 
 def test_warmup_by_time(tmp_path):

@@ -8,6 +8,9 @@ Definitions (seed 001 §3.3, kept distinct on purpose):
   post-process, grid, smoothing, fusion, reasoning, outputs), median ms.
 * **end-to-end FPS** = measured frames / wall time of the measured loop (frames are decoded and
   resized before the loop, so capture is not part of it).
+* **stage / inference**: per frame, a model stage's time over its ``<stage>.inference`` (the model
+  run alone: for 8-bit models the stored values in and out), summarised over the frames; what the
+  stage adds around its model (pre-/post-processing, checks) is ``ratio - 1``.
 
 Procedure (seed 001 §3.2): warm-up by frame count and/or time (the seed warms up for one minute:
 ``warmup_s=60``), then ``frames`` measured frames (default 400, as the seed). Timings are the
@@ -200,6 +203,8 @@ class BenchResult:
     first_error: str | None = None
     source: str = "generated"
     frame_size: tuple[int, int] = (0, 0)
+    over_inference: dict[str, Stats] = field(default_factory=dict)
+    """Per model stage, the per-frame ratio ``<stage> / <stage>.inference`` (see the module notes)."""
 
     @property
     def latency(self) -> Stats:
@@ -229,6 +234,7 @@ class BenchResult:
             "peak_rss_mb": self.peak_rss_mb, "process_maxrss_mb": self.process_maxrss_mb,
             "models": [m.to_dict() for m in self.models],
             "error_frames": self.error_frames, "first_error": self.first_error,
+            "stage_over_inference": {k: s.to_dict() for k, s in self.over_inference.items()},
         }
 
 
@@ -252,6 +258,7 @@ def bench_pipeline(pipeline: Any, frames: Sequence[Frame], n: int = DEFAULT_FRAM
     warm_elapsed = time.perf_counter() - t_warm
     pipeline.reset()
     samples: dict[str, list[float]] = {}
+    ratios: dict[str, list[float]] = {}
     errors, first_error = 0, None
     peak = _rss_mb()
     t0 = time.perf_counter()
@@ -261,6 +268,8 @@ def bench_pipeline(pipeline: Any, frames: Sequence[Frame], n: int = DEFAULT_FRAM
         result = pipeline.process(frame)
         for key, ms in result.timings.items():
             samples.setdefault(key, []).append(ms)
+        for stage, ratio in stage_over_inference(result.timings).items():
+            ratios.setdefault(stage, []).append(ratio)
         if result.errors:
             errors += 1
             if first_error is None:
@@ -273,7 +282,18 @@ def bench_pipeline(pipeline: Any, frames: Sequence[Frame], n: int = DEFAULT_FRAM
     stages = {key: Stats.of(v) for key, v in samples.items()}
     h, w = frames[0].image.shape[:2]
     return BenchResult(label, n, i, warm_elapsed, wall, stages, peak, _maxrss_mb(), list(models),
-                       errors, first_error, frames[0].source, (w, h))
+                       errors, first_error, frames[0].source, (w, h),
+                       {k: Stats.of(v) for k, v in ratios.items()})
+
+
+def stage_over_inference(timings: dict[str, float]) -> dict[str, float]:
+    """``{stage: timings[stage] / timings[stage + ".inference"]}`` of one frame's timings (ms)."""
+    out = {}
+    for key, ms in timings.items():
+        stage = key[: -len(".inference")]
+        if key.endswith(".inference") and "." not in stage and ms > 0 and stage in timings:
+            out[stage] = timings[stage] / ms
+    return out
 
 
 def bench_config(config: Config, label: str, source: str | Path | None = None, n: int = DEFAULT_FRAMES,
@@ -364,6 +384,8 @@ SUMMARY_HEADER = ["config", "frame", "latency median ms", "latency p95 ms", "end
                   "inference FPS", "detector post ms", "grid stage ms", "grid.smooth ms", "peak RSS MiB",
                   "speed vs first"]
 MODEL_HEADER = ["config", "section", "model", "size", "params", "MACs", "from"]
+OVER_HEADER = ["config", "stage", "stage median ms", "inference median ms", "stage / inference median",
+               "p95", "min", "max"]
 STAGE_HEADER = ["stage", "median", "mean", "std", "p95", "min", "max"]
 
 
@@ -393,6 +415,16 @@ def stage_comparison_rows(results: Sequence[BenchResult], order: Sequence[str]) 
             else:
                 row.append(f"{_f(s.median)} ({base.median / s.median:.2f}x)")
         rows.append(row)
+    return rows
+
+
+def over_inference_rows(results: Sequence[BenchResult]) -> list[list[str]]:
+    """Per config and model stage: the stage and inference medians and the per-frame ratio's stats."""
+    rows = []
+    for r in results:
+        for stage, s in r.over_inference.items():
+            rows.append([r.label, stage, _f(_median(r, stage)), _f(_median(r, stage + ".inference")),
+                         f"{s.median:.3f}x", f"{s.p95:.3f}x", f"{s.min:.3f}x", f"{s.max:.3f}x"])
     return rows
 
 
@@ -429,6 +461,9 @@ def format_table(results: Sequence[BenchResult]) -> str:
     if len(results) > 1:
         parts.append("\nstage medians side by side (ms; ratio = first / this)\n"
                      + _table(["stage", *[r.label for r in results]], stage_comparison_rows(results, order)))
+    orows = over_inference_rows(results)
+    if orows:
+        parts.append("\nstage / its inference (per frame)\n" + _table(OVER_HEADER, orows))
     mrows = model_rows(results)
     if mrows:
         parts.append("\nmodels\n" + _table(MODEL_HEADER, mrows))
@@ -447,6 +482,9 @@ def to_markdown(results: Sequence[BenchResult], machine: dict[str, Any] | None =
     if len(results) > 1:
         parts += ["## Stage medians side by side (ms; ratio = first / this)", "",
                   markdown_table(["stage", *[r.label for r in results]], stage_comparison_rows(results, order)), ""]
+    orows = over_inference_rows(results)
+    if orows:
+        parts += ["## Stage / its inference (per frame)", "", markdown_table(OVER_HEADER, orows), ""]
     mrows = model_rows(results)
     if mrows:
         parts += ["## Models", "", markdown_table(MODEL_HEADER, mrows), ""]
@@ -464,6 +502,7 @@ def to_json(results: Sequence[BenchResult], machine: dict[str, Any] | None = Non
             "e2e_fps": "measured frames / wall time of the measured loop",
             "inference_fps": "1000 / median of <stage>.inference, per model",
             "speed_vs_first": "first config's latency median / this config's",
+            "stage_over_inference": "per frame, <stage> ms / <stage>.inference ms, summarised over the frames",
         },
         "configs": [{**r.to_dict(), "speed_vs_first": _ratio(base, r) if base else None} for r in results],
         "micro": [row.to_dict() for row in micro],
