@@ -84,7 +84,8 @@ def test_inverse_depth_output_grows_with_nearness(tmp_path):
     d = est.estimate(red_ramp())
     assert d.shape == (120, 160) and d.metric_m is None and d.source == "midas_small"
     row = d.nearness[60]
-    assert row[-1] == pytest.approx(1.0, abs=1e-3) and row[0] == pytest.approx(0.0, abs=1e-3)
+    # the range is the model's 256-wide output; resized to 160 the edge pixels come within 0.5 % of it
+    assert row[-1] == pytest.approx(1.0, abs=5e-3) and row[0] == pytest.approx(0.0, abs=5e-3)
     assert np.all(np.diff(row[5:-5]) > 0)  # larger inverse depth (more red) = nearer
     assert np.all(d.uncertainty == 0)
 
@@ -248,3 +249,53 @@ def test_tta_schedule_is_reproducible_and_starts_with_the_plain_input():
     a, b = tta_schedule(5, seed=3), tta_schedule(5, seed=3)
     assert a == b and a[0].identity and a[1].flip and not a[2].flip and a[2].scale < 1.0
     assert all(0.9 <= p.scale <= 1.0 and 0.9 <= p.gain <= 1.1 and abs(p.bias) <= 0.05 for p in a)
+
+
+# --------------------------------------------------------------------------- fast paths (issue #22)
+
+
+def _walk_frame():
+    import cv2
+
+    cap = cv2.VideoCapture(str(shared_path("data", "video", "shakib75bd_test_video2.mp4")))
+    ok, img = cap.read()
+    cap.release()
+    assert ok
+    return cv2.resize(img, (640, 360), interpolation=cv2.INTER_AREA)
+
+
+def test_fastdepth_pixels_go_in_as_stored_values_exactly(fastdepth):
+    """FastDepth's uint8 input (scale 1/255, zero point 0) is the pixels themselves: bit-identical outputs."""
+    small = fastdepth.network_image(_walk_frame())
+    assert fastdepth.pixels is not None and fastdepth.pixels.kind == "identity"
+    np.testing.assert_array_equal(fastdepth.infer_pixels(small), fastdepth.infer(fastdepth.preprocess(_walk_frame())))
+
+
+def test_imagenet_normalised_inputs_keep_the_general_path(tmp_path):
+    est = load_depth_estimator(red_channel_graph(tmp_path / "midas_small.onnx", [1, 3, 256, 256], [1, 256, 256]))
+    assert est.pixels is None  # a float input: nothing to shortcut
+
+
+@pytest.mark.parametrize("method", ["percentile", "minmax"])
+def test_post_processing_runs_at_model_resolution(method):
+    """Range and nearness come from the 224x224 output, and the finished map is resized once; the
+    metres are the model's map resized as before. Against the frame-resolution chain (the seeds' order:
+    resize, then normalise) nearness moves by at most a few hundredths on average."""
+    import cv2
+
+    from clearway.depth import normalise as nz
+
+    est = load_depth_estimator(shared_path("models", "fast_depth_224.tflite"), threads=2, normalise=method)
+    for img in (_walk_frame(), cv2.imread(str(shared_path("data", "depth", "kitti_object", "image_2", "000001.png")))):
+        hw = img.shape[:2]
+        d = est.estimate(img)
+        raw = est.infer(est.preprocess(img))
+        inv = nz.to_inverse(raw, "depth")
+        expect = np.clip(nz.resize_map(nz.scale_range(inv, *nz.value_range(inv, method)), hw), 0, 1)
+        np.testing.assert_allclose(d.nearness, expect, atol=1e-6)
+        before = nz.to_nearness(raw, "depth", hw, method).nearness  # frame-resolution statistics
+        assert np.abs(d.nearness - before).mean() < 0.07
+        metric = np.clip(nz.resize_map(raw, hw), raw.min(), raw.max())
+        metric[~(metric > 0)] = np.nan
+        np.testing.assert_allclose(d.metric_m, metric, rtol=1e-6)
+        assert d.uncertainty.shape == hw and not d.uncertainty.any()

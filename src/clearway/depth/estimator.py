@@ -11,6 +11,13 @@ The returned :class:`~clearway.types.DepthMap` is at the image's resolution:
 * ``metric_m``: metres, only for metric models (FastDepth), ``NaN`` where unknown;
 * ``uncertainty``: per-pixel sigma over the passes in nearness units (zeros for one pass,
   ``1.0`` at pixels whose depth is unknown).
+
+Post-processing runs at the model's output resolution (224 x 224 for FastDepth): the range
+``(lo, hi)`` (min-max or percentiles), nearness and sigma are computed there and the finished
+maps are resized to the frame once (bicubic, clipped to their ranges; unknown pixels by nearest
+neighbour). 8-bit models whose input quantisation makes it exact are fed the stored pixel
+values directly (:func:`clearway.runtime.pixel_quantizer`, e.g. FastDepth's uint8 ``/255``
+input is the pixels themselves).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..errors import ConfigError, InputError, ModelError
+from ..runtime import PixelQuantizer, pixel_quantizer, quantize
 from ..types import DepthMap, validate_image
 from . import normalise as nz
 from .specs import DepthModelSpec, check_input_shape, recognise_spec, squeeze_output
@@ -90,11 +98,25 @@ class DepthEstimator:
         self._mean = np.asarray(spec.mean, np.float32)
         self._std = np.asarray(spec.std, np.float32)
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        self.pixels: PixelQuantizer | None = self._exact_pixel_input()
+        """Set when the input's stored values follow from the pixels exactly (then fed directly)."""
+
+    def _exact_pixel_input(self) -> PixelQuantizer | None:
+        """The pixel quantiser when ``quantize(to_tensor(pixels / 255))`` equals it for every pixel
+        value in every channel (the chain is per pixel value and channel, so 256 x 3 values decide)."""
+        spec = self.session.inputs[0]
+        q = pixel_quantizer(spec, 1.0 / 255.0, 0.0)
+        if q is None:
+            return None
+        codes = np.repeat(np.arange(256, dtype=np.uint8)[:, None], 3, axis=1)[None]  # 1 x 256 x 3
+        x = quantize(self.to_tensor(self._unit(codes)), spec)
+        x = x.transpose(0, 2, 3, 1) if self.layout == "nchw" else x
+        return q if np.array_equal(x.reshape(256, 3), np.repeat(q.table[:, None], 3, axis=1)) else None
 
     # ------------------------------------------------------------------ steps
 
-    def preprocess(self, image_bgr: np.ndarray) -> np.ndarray:
-        """Frame -> ``h x w x 3`` float32 in ``[0, 1]`` at the network size, in the spec's colour order."""
+    def network_image(self, image_bgr: np.ndarray) -> np.ndarray:
+        """Frame -> ``h x w x 3`` uint8 at the network size, in the spec's colour order."""
         import cv2
 
         img = validate_image(image_bgr)
@@ -104,7 +126,15 @@ class DepthEstimator:
         small = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if img.shape[0] > h else cv2.INTER_LINEAR)
         if self.spec.colour == "rgb":
             small = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+        return small
+
+    @staticmethod
+    def _unit(small: np.ndarray) -> np.ndarray:
         return small.astype(np.float32) * np.float32(1.0 / 255.0)
+
+    def preprocess(self, image_bgr: np.ndarray) -> np.ndarray:
+        """Frame -> ``h x w x 3`` float32 in ``[0, 1]`` at the network size, in the spec's colour order."""
+        return self._unit(self.network_image(image_bgr))
 
     def to_tensor(self, image01: np.ndarray) -> np.ndarray:
         """``[0, 1]`` image -> the network tensor (mean/std normalised, batch of one, spec layout)."""
@@ -118,11 +148,24 @@ class DepthEstimator:
         out = sess.run([self.to_tensor(image01)])[0]
         return squeeze_output(self.spec, out, self.input_hw, self.path)
 
-    def passes_raw(self, image01: np.ndarray, timings: MutableMapping[str, float] | None = None) -> list[np.ndarray]:
-        """The raw output of every pass, aligned to the plain input's pixels (pass 0 first)."""
+    def infer_pixels(self, small: np.ndarray) -> np.ndarray:
+        """Run the network on a uint8 network-size image (:meth:`network_image`); the raw ``h x w`` output.
+        The stored pixel values go in directly when :attr:`pixels` is set, else as :meth:`infer`."""
+        if self.pixels is None:
+            return self.infer(self._unit(small))
+        out = self.session.run([self.pixels.tensor(small, self.layout)], quantized_inputs=True)[0]
+        return squeeze_output(self.spec, out, self.input_hw, self.path)
+
+    def passes_raw(self, image: np.ndarray, timings: MutableMapping[str, float] | None = None) -> list[np.ndarray]:
+        """The raw output of every pass, aligned to the plain input's pixels (pass 0 first).
+
+        ``image``: the network-size image, uint8 (:meth:`network_image`) or float ``[0, 1]``
+        (:meth:`preprocess`)."""
         t0 = time.perf_counter()
+        small = image if image.dtype == np.uint8 else None
+        image01 = self._unit(image) if small is not None and (self.passes > 1 or self.pixels is None) else image
         if self.passes == 1:
-            raws = [self.infer(image01)]
+            raws = [self.infer_pixels(small) if small is not None else self.infer(image01)]
             _add(timings, "depth.inference", t0)
             return raws
         if self.uncertainty == "mc_dropout":
@@ -131,7 +174,7 @@ class DepthEstimator:
             raws += [self.infer(image01, self.mc_session) for _ in range(self.passes - 1)]
             _add(timings, "depth.uncertainty", t0)
             return raws
-        raws = [self.infer(image01)]
+        raws = [self.infer_pixels(small) if small is not None else self.infer(image01)]
         t0 = _add(timings, "depth.inference", t0)
         for p in self.schedule[1:]:
             raws.append(invert_tta(self.infer(apply_tta(image01, p)), p))
@@ -145,11 +188,11 @@ class DepthEstimator:
         ``depth.uncertainty`` (extra passes and their statistics) and ``depth.postprocess`` in ms.
         """
         t0 = time.perf_counter()
-        image01 = self.preprocess(image_bgr)
+        small = self.network_image(image_bgr)
         frame_hw = (int(image_bgr.shape[0]), int(image_bgr.shape[1]))
         _add(timings, "depth.preprocess", t0)
 
-        raws = self.passes_raw(image01, timings)
+        raws = self.passes_raw(small, timings)
         t0 = time.perf_counter()
         mu, sd = mc_statistics(raws)  # Alg. 1 in the model's own units
         inv_mu = nz.to_inverse(mu, self.spec.output)
@@ -157,25 +200,36 @@ class DepthEstimator:
         inv_sd = sd if self.spec.output == "inverse_depth" else sd * inv_mu**2
         t0 = _add(timings, "depth.uncertainty", t0)
 
-        inv = nz.resize_map(inv_mu, frame_hw)
-        if not np.isfinite(inv).any():
+        # range, nearness and sigma at the model's resolution; the finished maps are resized once
+        if not np.isfinite(inv_mu).any():
             raise InputError(f"{self.path.name}: the model returned no finite depth for this frame")
-        lo, hi = nz.value_range(inv, self.normalise, self.percentile)
-        nearness = nz.scale_range(inv, lo, hi)
-        unknown = ~np.isfinite(inv)
-        sigma = np.zeros(frame_hw, np.float32)
+        lo, hi = nz.value_range(inv_mu, self.normalise, self.percentile)
+        nearness = nz.scale_range(inv_mu, lo, hi)
+        unknown = ~np.isfinite(inv_mu)
+        sigma = None
         if self.passes > 1:
-            s = np.maximum(nz.resize_map(inv_sd, frame_hw), 0.0)
+            s = np.maximum(inv_sd, 0.0)
             if nz.has_spread(lo, hi):
                 sigma = (s / (hi - lo)).astype(np.float32)
             else:  # constant mean map: any spread at all means "no idea"
                 sigma = np.where(s > 1e-6 * max(abs(lo), 1e-12), UNKNOWN_SIGMA, 0.0).astype(np.float32)
-        sigma[unknown | ~np.isfinite(sigma)] = UNKNOWN_SIGMA
+            sigma[unknown | ~np.isfinite(sigma)] = UNKNOWN_SIGMA
+        nearness = nz.resize_map(nearness, frame_hw)
+        np.clip(nearness, 0.0, 1.0, out=nearness)  # bicubic overshoot stays within the range
+        bad = nz.resize_mask(unknown, frame_hw) if unknown.any() else None
+        if bad is not None:
+            nearness[bad] = nz.UNKNOWN_NEARNESS
+        if sigma is not None:
+            sigma = np.maximum(nz.resize_map(sigma, frame_hw), 0.0)
+        else:
+            sigma = np.zeros(frame_hw, np.float32)
+        if bad is not None:
+            sigma[bad] = UNKNOWN_SIGMA
         metric = None
         if self.spec.metric:
             metric = nz.resize_map(mu, frame_hw)
             if np.isfinite(mu).any():  # bicubic overshoot stays within the source range
-                metric = np.clip(metric, np.nanmin(mu), np.nanmax(mu))
+                metric = np.clip(metric, np.nanmin(mu), np.nanmax(mu), out=metric)
             metric[~(metric > 0)] = np.nan
         _add(timings, "depth.postprocess", t0)
         return DepthMap(nearness=nearness, metric_m=metric, uncertainty=sigma, source=self.spec.name)

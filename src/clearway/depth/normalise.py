@@ -1,4 +1,4 @@
-"""Pure maths that turn a raw depth-model map into *nearness* in ``[0, 1]`` (1 = near) at frame size.
+"""Pure maths that turn a raw depth-model map into *nearness* in ``[0, 1]`` (1 = near), and resize maps to the frame.
 
 Steps (seed 002 §3.3 and seed 003 eq. 3.3):
 
@@ -6,10 +6,12 @@ Steps (seed 002 §3.3 and seed 003 eq. 3.3):
    inverse-depth outputs (MiDaS, Depth Anything) pass through; depth outputs (FastDepth,
    metres) become ``1 / depth`` so that nearness means normalised inverse depth for every
    model (depths ``<= 0`` are clamped to the smallest positive depth of the map).
-2. :func:`resize_map` resizes back to the frame with **bicubic** interpolation (as seed 002).
-3. :func:`scale_range` and :func:`normalise` min-max scale to ``[0, 1]`` (eq. 3.3), or, with
+2. :func:`scale_range` and :func:`normalise` min-max scale to ``[0, 1]`` (eq. 3.3), or, with
    ``method="percentile"``, scale between the ``(lo, hi)`` percentiles and clip, so one hot
    pixel cannot squash the whole map.
+3. :func:`resize_map` resizes to the frame with **bicubic** interpolation
+   (as seed 002). The estimator normalises at the model's resolution and resizes the finished
+   maps (nearness, sigma, metres) once; :func:`to_nearness` resizes first, as the seeds do.
 
 Documented safe results:
 
@@ -93,6 +95,17 @@ def resize_map(a: np.ndarray, size_hw: tuple[int, int], interpolation: str = "bi
     bad = cv2.resize((~finite).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     out[bad] = np.nan
     return out
+
+
+def resize_mask(mask: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
+    """Nearest-neighbour resize of a bool mask to ``(H, W)`` (as :func:`resize_map` places NaN pixels)."""
+    import cv2
+
+    h, w = size_hw
+    m = np.asarray(mask, bool)
+    if m.shape == (h, w):
+        return m.copy()
+    return cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
 
 
 def has_spread(lo: float, hi: float) -> bool:
