@@ -250,3 +250,45 @@ def test_exact_at_unrepresentable_edges(dtype):
     boxes = np.array([[x, 0, x + 5, 10] for x in near] + [[0, 0, x, 10] for x in near], dtype)
     for b in boxes:
         np.testing.assert_array_equal(project_boxes(b[None], size, rows, cols), ref_boxes(b[None], size, rows, cols))
+
+
+def loop_boxes(boxes, size, rows, cols):
+    """A plain per-cell loop: a cell is set by the first box that overlaps it with positive area."""
+    w, h = size
+    ex, ey = cell_edges(w, cols).tolist(), cell_edges(h, rows).tolist()
+    out = np.zeros((rows, cols), bool)
+    kept = [b for b in np.asarray(boxes, np.float64).reshape(-1, 4).tolist() if b[2] > b[0] and b[3] > b[1]]
+    for r in range(rows):
+        for c in range(cols):
+            for x1, y1, x2, y2 in kept:
+                if x1 < ex[c + 1] and x2 > ex[c] and y1 < ey[r + 1] and y2 > ey[r]:
+                    out[r, c] = True
+                    break
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.data(), sizes, st.tuples(st.integers(1, 64), st.integers(1, 64)))
+def test_many_boxes_match_a_plain_per_cell_loop(data, size, dims):
+    """Enough boxes x cells for the integer-range path (``MATMUL_MAX_WORK``) as well."""
+    from clearway.grid import projection
+
+    rows, cols = dims
+    boxes = data.draw(boxes_for(size, n_max=120))
+    got = project_boxes(boxes, size, rows, cols)
+    np.testing.assert_array_equal(got, loop_boxes(boxes, size, rows, cols))
+    if len(boxes):  # both paths agree wherever either is used
+        proper = boxes[(boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])]
+        painted = projection._bitmask_rows(proper, projection._lookup(size, rows, cols), rows, cols)
+        np.testing.assert_array_equal(painted, got)
+
+
+def test_integer_range_path_on_a_large_scene():
+    from clearway.bench.micro.grid import sample_boxes
+    from clearway.grid import projection
+
+    boxes = sample_boxes(1000, (640, 480), seed=3)
+    assert len(boxes) * 48 * 64 > projection.MATMUL_MAX_WORK
+    np.testing.assert_array_equal(project_boxes(boxes, (640, 480), 48, 64), loop_boxes(boxes, (640, 480), 48, 64))
+    np.testing.assert_array_equal(project_boxes(boxes.astype(np.float64), (640, 480), 48, 64),
+                                  loop_boxes(boxes, (640, 480), 48, 64))

@@ -90,66 +90,91 @@ def cell_edges(size: float, n: int) -> np.ndarray:
 # --------------------------------------------------------------------------- boxes
 
 
+def _as_dtype(t: np.ndarray, dtype: str, side: str) -> np.ndarray:
+    """Thresholds ``t`` (float64) in ``dtype`` such that ``x < t`` (``side="lt"``) or ``x > t`` (``"gt"``)
+    gives the same answer for every ``x`` of that dtype as the exact float64 comparison."""
+    if dtype == "d":
+        return t
+    t32 = t.astype(np.float32)
+    if side == "lt":  # the smallest float32 >= t
+        return np.where(t32 < t, np.nextafter(t32, np.float32(np.inf)), t32)
+    return np.where(t32 > t, np.nextafter(t32, np.float32(-np.inf)), t32)  # the largest float32 <= t
+
+
 @lru_cache(maxsize=64)
-def _tables(w: float, h: float, rows: int, cols: int, dtype: str) -> tuple[np.ndarray, np.ndarray, int]:
-    """Matrices of the vectorised overlap test (see :func:`_box_masks`); validates the sizes."""
+def _edges(w: float, h: float, rows: int, cols: int, dtype: str = "d") -> tuple[np.ndarray, ...]:
+    """Cell edges ``(x_hi, x_lo, y_hi, y_lo, hi, lo)`` (read-only) of a validated frame size and grid:
+    column ``c`` spans ``[x_lo[c], x_hi[c])``, row ``r`` spans ``[y_lo[r], y_hi[r])``; ``hi`` / ``lo`` are
+    the x (row 0) and y (row 1) edges padded to ``max(rows, cols)``. For ``dtype="f"`` they are float32
+    values rounded so that ``x < x_hi`` and ``x > x_lo`` on float32 boxes are exact."""
     rows, cols = check_grid_size(rows, cols)
     w, h = check_image_size((w, h))
-    k = max(rows, cols) + 1  # one spare slot carries the validity flag
     ex, ey = cell_edges(w, cols), cell_edges(h, rows)
-    m = np.zeros((4, 4 * k))
-    t = np.full(4 * k, -np.inf)  # padding: "x < -inf" is always False
-    # block 0: x1 < e[c+1] | block 1: y1 < f[r+1] | block 2: -x2 < -e[c] | block 3: -y2 < -f[r]
-    m[0, 0:cols], t[0:cols] = 1, ex[1:]
-    m[1, k:k + rows], t[k:k + rows] = 1, ey[1:]
-    m[2, 2 * k:2 * k + cols], t[2 * k:2 * k + cols] = -1, -ex[:-1]
-    m[3, 3 * k:3 * k + rows], t[3 * k:3 * k + rows] = -1, -ey[:-1]
-    # validity slot k-1 of the column half: (x1 - x2 < 0) & (y1 - y2 < 0); false for NaN/inf too
-    m[0, k - 1], m[2, k - 1], t[k - 1] = 1, -1, 0.0
-    m[1, 3 * k - 1], m[3, 3 * k - 1], t[3 * k - 1] = 1, -1, 0.0
-    m = m.astype(dtype)
-    if dtype == "f":  # float32 boxes: round thresholds up to float32, so x < t32 <=> x < t exactly
-        t32 = t.astype(np.float32)
-        t = np.where(t32 < t, np.nextafter(t32, np.float32(np.inf)), t32)
-    m.setflags(write=False)
-    t.setflags(write=False)
-    return m, t, k
+    out = (_as_dtype(ex[1:], dtype, "lt"), _as_dtype(ex[:-1], dtype, "gt"),
+           _as_dtype(ey[1:], dtype, "lt"), _as_dtype(ey[:-1], dtype, "gt"))
+    k = max(rows, cols)  # (2, k) tables for one comparison per side; padding never overlaps
+    hi = np.full((2, k), -np.inf, out[0].dtype)
+    lo = np.full((2, k), np.inf, out[0].dtype)
+    hi[0, :cols], lo[0, :cols], hi[1, :rows], lo[1, :rows] = out[0], out[1], out[2], out[3]
+    out = (*out, hi, lo)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
-_FAST: dict[tuple, tuple[np.ndarray, np.ndarray, int]] = {}  # (image_size, rows, cols, dtype char) -> tables
+_FAST: dict[tuple, tuple[np.ndarray, ...]] = {}  # (image_size, rows, cols, dtype char) -> edges
 
 
-def _lookup(b: np.ndarray, image_size: tuple[float, float], rows: int, cols: int):
-    dtype = "f" if b.dtype.char == "f" else "d"
+def _lookup(image_size: tuple[float, float], rows: int, cols: int, dtype: str = "d"):
     try:
         w, h = image_size
-        return _tables(w, h, rows, cols, dtype)
+        return _edges(w, h, rows, cols, dtype)
     except (TypeError, ValueError):  # unhashable or not a pair: validate for a clear message
         check_grid_size(rows, cols)
         w, h = check_image_size(image_size)
-        return _tables(w, h, rows, cols, dtype)
+        return _edges(w, h, rows, cols, dtype)
 
 
 def _box_masks(b: np.ndarray, w: float, h: float, rows: int, cols: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-box column and row overlap masks ``C (N, k)`` and ``R (N, k)`` (padded to ``k``).
+    """Per-box column and row overlap masks ``C (N, cols)`` and ``R (N, rows)``.
 
-    One matmul lays out the signed coordinates, one comparison tests every cell edge,
-    one AND joins the two sides of each interval. ``C[:, k-1]`` is the validity flag.
+    Box ``x1, x2`` overlaps column ``c`` with positive width when ``x1 < x_hi[c]`` and
+    ``x2 > x_lo[c]`` (the same for rows); float32 boxes are compared with float32 edges rounded
+    to give the exact answer (:func:`_edges`), and no BLAS call is involved.
     """
-    m, t, k = _lookup(b, (w, h), rows, cols)
-    lt = np.less(b @ m, t)
-    cr = lt[:, : 2 * k] & lt[:, 2 * k:]
-    return cr[:, :k], cr[:, k:]
+    x_hi, x_lo, y_hi, y_lo = _lookup((w, h), rows, cols, "f" if b.dtype.char == "f" else "d")[:4]
+    c = (b[:, 0:1] < x_hi) & (b[:, 2:3] > x_lo)
+    r = (b[:, 1:2] < y_hi) & (b[:, 3:4] > y_lo)
+    return c, r
 
 
-def _valid_boxes(b: np.ndarray, w: float, h: float, rows: int, cols: int):
-    """``(boxes, C, R)`` with zero-area boxes removed; raises on NaN/inf/inverted boxes."""
-    c, r = _box_masks(b, w, h, rows, cols)
-    k = c.shape[1]
-    if b"\x00" in c[:, k - 1].tobytes():  # some box is not a finite, positive-area box
-        b = _diagnose(b)
-        c, r = _box_masks(b, w, h, rows, cols)
-    return b, c, r
+def _all_proper(b: np.ndarray) -> bool:
+    """Every box finite with positive width and height (False for NaN / inf / inverted / zero-area)."""
+    # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
+    return b"\x00" not in np.less(b[:, :2], b[:, 2:]).tobytes() and b"\x00" not in np.isfinite(b).tobytes()
+
+
+MATMUL_MAX_WORK = 16384
+"""Boxes x cells up to which :func:`project_boxes` joins row and column masks with a bool matrix
+product; above it, rows of column bitmasks (:func:`_bitmask_rows`)."""
+
+_LOW_BITS = np.array([(1 << k) - 1 for k in range(65)], dtype=np.uint64)  # k lowest bits set
+_BIT = np.arange(64, dtype=np.uint64)
+
+
+def _bitmask_rows(b: np.ndarray, edges: tuple[np.ndarray, ...], rows: int, cols: int) -> np.ndarray:
+    """Union of boxes as integer cell ranges: each box's columns ``[c0, c1)`` become one 64-bit mask
+    (``cols <= 64``), each row ORs the masks of the boxes that overlap it, and the bits are unpacked.
+    O(boxes x rows + cells); the same cells as :func:`_box_masks` (``searchsorted`` on the float64
+    edges makes the same comparisons)."""
+    x_hi, x_lo, y_hi, y_lo = edges[:4]
+    b = b.astype(np.float64, copy=False)
+    c0 = np.searchsorted(x_hi, b[:, 0], side="right")  # first column with x1 < x_hi[c]
+    c1 = np.searchsorted(x_lo, b[:, 2], side="left")  # the columns with x_lo[c] < x2 are c < c1
+    colmask = _LOW_BITS[c1] & ~_LOW_BITS[c0]  # empty when c1 <= c0
+    overlap = (b[:, 1:2] < y_hi) & (b[:, 3:4] > y_lo)  # (N, rows)
+    per_row = np.bitwise_or.reduce(np.where(overlap, colmask[:, None], np.uint64(0)), axis=0)
+    return ((per_row[:, None] >> _BIT[:cols]) & np.uint64(1)).astype(bool)
 
 
 def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int = 6, cols: int = 8,
@@ -159,30 +184,35 @@ def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int =
     Args:
         xyxy: ``(N, 4)`` boxes in pixels of the frame of size ``image_size = (W, H)``.
         min_overlap: fraction of the cell's area one box must cover (0 = any positive overlap).
+
+    Few boxes x cells join per-box row and column masks (a bool matrix product, numpy's own loop);
+    more go through integer column ranges (:func:`_bitmask_rows`). Neither calls BLAS, so the time
+    does not depend on BLAS threads.
     """
     b = xyxy if type(xyxy) is np.ndarray else np.asarray(xyxy)
     if b.dtype.char not in "fd" or b.ndim != 2 or b.shape[1] != 4:
         b = _as_boxes(b)
-    try:  # validated tables for this frame size and grid (a dict hit costs ~0.1 us)
-        m, t, k = _FAST[(image_size, rows, cols, b.dtype.char)]
+    try:  # validated edges for this frame size, grid and dtype (a dict hit costs ~0.1 us)
+        edges = _FAST[(image_size, rows, cols, b.dtype.char)]
     except (KeyError, TypeError):
-        m, t, k = _lookup(b, image_size, rows, cols)  # validates rows, cols and image_size
+        edges = _lookup(image_size, rows, cols, b.dtype.char)  # validates rows, cols and image_size
         if type(image_size) is tuple and len(_FAST) < 256:
-            _FAST[(image_size, rows, cols, b.dtype.char)] = (m, t, k)
+            _FAST[(image_size, rows, cols, b.dtype.char)] = edges
     if min_overlap and not 0.0 <= min_overlap <= 1.0:
         raise InputError(f"min_overlap must be in [0, 1], got {min_overlap}")
     if len(b) == 0:
         return np.zeros((rows, cols), bool)
-    # the core of _box_masks, inlined for speed (see there)
-    lt = np.less(b @ m, t)
-    cr = lt[:, : 2 * k] & lt[:, 2 * k:]
-    if b"\x00" in cr[:, k - 1].tobytes():  # some box is NaN/inf/inverted/zero-area
-        b, c, r = _valid_boxes(b, float(image_size[0]), float(image_size[1]), rows, cols)
-    else:
-        c, r = cr[:, :k], cr[:, k:]
+    if not _all_proper(b):  # some box is NaN/inf/inverted (raises) or zero-area (dropped)
+        b = _diagnose(b)
+        if len(b) == 0:
+            return np.zeros((rows, cols), bool)
     if min_overlap:
         return coverage(b, (float(image_size[0]), float(image_size[1])), rows, cols) >= min_overlap
-    return r[:, :rows].T @ c[:, :cols]  # contiguous rows x cols
+    if len(b) * rows * cols > MATMUL_MAX_WORK:
+        return _bitmask_rows(b, _lookup(image_size, rows, cols), rows, cols)
+    # _box_masks in one comparison per side: (N, 2, k) = x / y overlaps of every column / row
+    both = (b[:, 0:2, None] < edges[4]) & (b[:, 2:4, None] > edges[5])
+    return both[:, 1, :rows].T @ both[:, 0, :cols]  # contiguous rows x cols
 
 
 def coverage(xyxy: np.ndarray, image_size: tuple[float, float], rows: int, cols: int) -> np.ndarray:
@@ -211,7 +241,7 @@ def boxes_nearest(xyxy: np.ndarray, distance_m: np.ndarray, image_size: tuple[fl
     if len(b) == 0:
         return out
     c, r = _box_masks(b, w, h, rows, cols)
-    cells = r[:, :rows, None] & c[:, None, :cols]  # (N, rows, cols)
+    cells = r[:, :, None] & c[:, None, :]  # (N, rows, cols)
     dd = np.where(np.isfinite(d), d, np.inf)[:, None, None]
     near = np.where(cells, dd, np.inf).min(axis=0)
     out[np.isfinite(near)] = near[np.isfinite(near)]

@@ -1,8 +1,16 @@
 """Micro-benchmarks of the grid (target: 20 boxes onto 6x8 + smoothing < 10 us median).
 
 Run: ``python -c "from clearway.bench.micro import grid as b; [print(r) for r in b.run()]"``.
-The baseline is a straightforward per-cell Python reference (loops over cells and boxes,
-a Python list buffer re-counted each frame), measured in the same call.
+Two baselines, measured in the same call:
+
+* a **plain per-cell loop** (:func:`loop_project`: cells x boxes, four comparisons, stop at the
+  first overlapping box) with a per-cell Python majority vote (:class:`ReferenceSmoother`);
+* a **numpy broadcast** (:func:`broadcast_project`: ``(N, rows, cols)`` overlap test, ``any``).
+
+``grid.project <N> boxes <rows>x<cols>`` rows sweep the sizes; their target is the broadcast's
+median (never slower than it). :func:`reference_project` (``any`` over ``min``/``max``
+generators) is kept as the readable statement of the rule the tests compare against; it is
+about 5x slower than the plain loop, so it is no baseline for speed.
 """
 
 from __future__ import annotations
@@ -26,6 +34,38 @@ def reference_project(xyxy, image_size, rows: int, cols: int) -> list[list[bool]
                  for b in boxes) for c in range(cols)] for r in range(rows)]
 
 
+def loop_project(xyxy, image_size, rows: int, cols: int) -> list[list[bool]]:
+    """Plain per-cell loop of the box rule (positive-area overlap): the first overlapping box sets the cell."""
+    w, h = image_size
+    ex, ey = cell_edges(w, cols).tolist(), cell_edges(h, rows).tolist()
+    boxes = [b for b in np.asarray(xyxy, np.float64).tolist() if b[2] > b[0] and b[3] > b[1]]
+    out = [[False] * cols for _ in range(rows)]
+    for r in range(rows):
+        y_lo, y_hi = ey[r], ey[r + 1]
+        for c in range(cols):
+            x_lo, x_hi = ex[c], ex[c + 1]
+            for x1, y1, x2, y2 in boxes:
+                if x1 < x_hi and x2 > x_lo and y1 < y_hi and y2 > y_lo:
+                    out[r][c] = True
+                    break
+    return out
+
+
+def broadcast_project(xyxy: np.ndarray, image_size, rows: int, cols: int) -> np.ndarray:
+    """Plain numpy broadcast of the box rule: ``(N, rows, cols)`` overlaps, ``any`` over the boxes."""
+    w, h = image_size
+    b = np.asarray(xyxy, np.float64)
+    b = b[(b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])]
+    ex, ey = cell_edges(w, cols), cell_edges(h, rows)
+    cx = (b[:, 0:1] < ex[1:]) & (b[:, 2:3] > ex[:-1])
+    ry = (b[:, 1:2] < ey[1:]) & (b[:, 3:4] > ey[:-1])
+    return (ry[:, :, None] & cx[:, None, :]).any(axis=0)
+
+
+SWEEP = ((20, 6, 8), (200, 6, 8), (1000, 6, 8), (20, 48, 64), (200, 24, 32), (1000, 48, 64))
+"""``(boxes, rows, cols)`` of the projection sweep (1000 boxes on 48x64 is where BLAS threads hurt)."""
+
+
 class ReferenceSmoother:
     """Per-cell Python reference of Table I: keep the last n grids, re-count every cell."""
 
@@ -47,28 +87,55 @@ def sample_boxes(n: int = 20, size=(640, 480), seed: int = 0) -> np.ndarray:
     return np.stack([x1, y1, x1 + bw, y1 + bh], axis=1).astype(np.float32)
 
 
+def _sweep(quick: bool) -> list[BenchRow]:
+    size, out = (640, 480), []
+    for n, rows, cols in SWEEP:
+        boxes = sample_boxes(n, size, seed=n)
+        ours = project_boxes(boxes, size, rows, cols)
+        assert (ours == broadcast_project(boxes, size, rows, cols)).all()
+        assert (ours == np.array(loop_project(boxes, size, rows, cols))).all()
+        runs = max(20, (200 if quick else 2000) * 20 // n)
+        st = measure(lambda b=boxes, r=rows, c=cols: project_boxes(b, size, r, c), runs=runs, warmup=20)
+        bc = measure(lambda b=boxes, r=rows, c=cols: broadcast_project(b, size, r, c), runs=runs, warmup=20)
+        loop = measure(lambda b=boxes, r=rows, c=cols: loop_project(b, size, r, c), runs=max(3, runs // 50), warmup=1)
+        out.append(BenchRow(f"grid.project {n} boxes {rows}x{cols}", st, baseline="numpy broadcast",
+                            ratio=bc.median / st.median, target_ms=bc.median,
+                            note=f"broadcast {bc.median * 1e3:.1f} us, plain per-cell loop {loop.median * 1e3:.1f} us "
+                                 f"({loop.median / st.median:.1f}x); target: not slower than the broadcast"))
+    return out
+
+
 def run(quick: bool = False) -> list[BenchRow]:
     runs = 2000 if quick else 20000
     size, rows, cols = (640, 480), 6, 8
     boxes = sample_boxes(20, size)
     sm = TemporalSmoother(rows, cols, 5)
-    ref_sm = ReferenceSmoother(5)
+    loop_sm, bc_sm, ref_sm = ReferenceSmoother(5), TemporalSmoother(rows, cols, 5), ReferenceSmoother(5)
 
     def fast() -> np.ndarray:
         return sm.update(project_boxes(boxes, size, rows, cols))
 
-    def slow():
+    def loop():
+        return loop_sm.update(loop_project(boxes, size, rows, cols))
+
+    def broadcast() -> np.ndarray:
+        return bc_sm.update(broadcast_project(boxes, size, rows, cols))
+
+    def old_reference():
         return ref_sm.update(reference_project(boxes, size, rows, cols))
 
-    assert (np.array(slow()) == fast()).all()
-    base = measure(slow, runs=max(50, runs // 100), warmup=5)
+    assert (np.array(loop()) == fast()).all() and (broadcast() == fast()).all()
+    assert (np.array(old_reference()) == fast()).all()
+    base = measure(loop, runs=max(50, runs // 20), warmup=5)
+    bc = measure(broadcast, runs=runs // 4, warmup=50)
+    ref = measure(old_reference, runs=max(50, runs // 100), warmup=5)
     st = measure(fast, runs=runs, warmup=500)
-    rows_out = [BenchRow("grid.project+smooth 20 boxes 6x8", st, baseline="per-cell Python reference",
+    rows_out = [BenchRow("grid.project+smooth 20 boxes 6x8", st, baseline="plain per-cell loop + Python vote",
                          ratio=base.median / st.median, target_ms=TARGET_MS,
-                         note=f"reference median {base.median * 1e3:.1f} us; "
+                         note=f"loop {base.median * 1e3:.1f} us; numpy broadcast + smoother {bc.median * 1e3:.1f} us "
+                              f"({bc.median / st.median:.1f}x); the any()/min/max reference {ref.median * 1e3:.1f} us; "
                               "seed 000 Table II desktop 0.11 + ~0.01 ms")]
-    rows_out.append(BenchRow("grid.project 20 boxes 6x8", measure(lambda: project_boxes(boxes, size, rows, cols),
-                                                                   runs=runs, warmup=500)))
+    rows_out += _sweep(quick)
     g = project_boxes(boxes, size, rows, cols)
     rows_out.append(BenchRow("grid.smooth 6x8 N=5", measure(lambda: sm.update(g), runs=runs, warmup=500)))
     rows_out.append(BenchRow("grid.project 20 boxes 6x8 min_overlap=0.25",
