@@ -190,3 +190,14 @@ def test_cli_bench_subprocess_end_to_end(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "per-stage timings" in out.stdout and "grid.smooth" in out.stdout
     assert np.isfinite(float(out.stdout.split("\n")[2].split()[2]))
+
+
+def test_cli_bench_micro_module_selects_concepts(tmp_path):
+    cfg = write_config(tmp_path / "standin.toml")
+    out_json = tmp_path / "b.json"
+    res = CliRunner().invoke(cli, ["bench", "--config", str(cfg), "--quick", "--frames", "3",
+                                   "--micro-module", "reasoning", "--json", str(out_json)])
+    assert res.exit_code == 0, res.output
+    assert {row["name"].split(".")[0] for row in json.loads(out_json.read_text())["micro"]} == {"reasoning"}
+    bad = CliRunner().invoke(cli, ["bench", "--config", str(cfg), "--quick", "--micro-module", "nope"])
+    assert bad.exit_code != 0 and "unknown concept" in bad.output

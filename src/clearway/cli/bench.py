@@ -27,14 +27,17 @@ from .common import handle_errors
               help="warm up for at least this many seconds (seed 001 uses 60)")
 @click.option("--quick", is_flag=True, help="few frames, quick micro-benchmarks (for CI)")
 @click.option("--micro", is_flag=True, help="also run the concept micro-benchmarks")
+@click.option("--micro-module", "micro_modules", multiple=True, metavar="CONCEPT",
+              help="only these micro-benchmark concepts (repeatable: detect, grid, depth, stereo, reasoning, geometry, "
+                   "io); implies --micro")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="write the results as JSON")
 @click.option("--markdown", "md_out", type=click.Path(dir_okay=False), default=None,
               help="write the results as Markdown")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False), default=None,
               help="write a Markdown report with a timing-breakdown plot into this folder")
 @handle_errors
-def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick, micro, json_out, md_out,
-            report_dir) -> None:
+def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick, micro, micro_modules, json_out,
+            md_out, report_dir) -> None:
     """Benchmark presets/configs stage by stage (latency, FPS, memory, model facts)."""
     from ..bench import micro as micro_mod
     from ..bench import pipeline_bench as pb
@@ -53,7 +56,15 @@ def command(presets, configs, overrides, source, frames, warmup, warmup_s, quick
             results.append(pb.bench_config(cfg, label, source, n, w, warmup_s))
         except ClearwayError as exc:
             failures.append((label, str(exc), 2))
-    micro_result = micro_mod.collect(quick=quick) if micro else None
+    modules = micro_mod.MODULES
+    if micro_modules:
+        known = {m.rsplit(".", 1)[-1]: m for m in micro_mod.MODULES}
+        unknown = [m for m in micro_modules if m not in known]
+        if unknown:
+            raise click.BadParameter(f"unknown concept(s) {unknown}; choose from {', '.join(known)}",
+                                     param_hint="--micro-module")
+        modules, micro = tuple(known[m] for m in micro_modules), True
+    micro_result = micro_mod.collect(quick=quick, modules=modules) if micro else None
     machine = pb.machine_description()
     if results:
         click.echo(pb.format_table(results))
