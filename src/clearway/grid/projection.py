@@ -105,8 +105,9 @@ def _as_dtype(t: np.ndarray, dtype: str, side: str) -> np.ndarray:
 def _edges(w: float, h: float, rows: int, cols: int, dtype: str = "d") -> tuple[np.ndarray, ...]:
     """Cell edges ``(x_hi, x_lo, y_hi, y_lo, hi, lo)`` (read-only) of a validated frame size and grid:
     column ``c`` spans ``[x_lo[c], x_hi[c])``, row ``r`` spans ``[y_lo[r], y_hi[r])``; ``hi`` / ``lo`` are
-    the x (row 0) and y (row 1) edges padded to ``max(rows, cols)``. For ``dtype="f"`` they are float32
-    values rounded so that ``x < x_hi`` and ``x > x_lo`` on float32 boxes are exact."""
+    the x (row 0) and y (row 1) edges padded to ``k = max(rows, cols)``, shaped ``(2, k, 1)``. For
+    ``dtype="f"`` they are float32 values rounded so that ``x < x_hi`` and ``x > x_lo`` on float32 boxes
+    are exact."""
     rows, cols = check_grid_size(rows, cols)
     w, h = check_image_size((w, h))
     ex, ey = cell_edges(w, cols), cell_edges(h, rows)
@@ -116,7 +117,7 @@ def _edges(w: float, h: float, rows: int, cols: int, dtype: str = "d") -> tuple[
     hi = np.full((2, k), -np.inf, out[0].dtype)
     lo = np.full((2, k), np.inf, out[0].dtype)
     hi[0, :cols], lo[0, :cols], hi[1, :rows], lo[1, :rows] = out[0], out[1], out[2], out[3]
-    out = (*out, hi, lo)
+    out = (*out, hi[:, :, None].copy(), lo[:, :, None].copy())
     for a in out:
         a.setflags(write=False)
     return out
@@ -150,8 +151,8 @@ def _box_masks(b: np.ndarray, w: float, h: float, rows: int, cols: int) -> tuple
 
 def _all_proper(b: np.ndarray) -> bool:
     """Every box finite with positive width and height (False for NaN / inf / inverted / zero-area)."""
-    # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
-    return b"\x00" not in np.less(b[:, :2], b[:, 2:]).tobytes() and b"\x00" not in np.isfinite(b).tobytes()
+    bt = b.T  # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
+    return b"\x00" not in np.less(bt[:2], bt[2:]).tobytes() and b"\x00" not in np.isfinite(b).tobytes()
 
 
 MATMUL_MAX_WORK = 16384
@@ -210,9 +211,10 @@ def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int =
         return coverage(b, (float(image_size[0]), float(image_size[1])), rows, cols) >= min_overlap
     if len(b) * rows * cols > MATMUL_MAX_WORK:
         return _bitmask_rows(b, _lookup(image_size, rows, cols), rows, cols)
-    # _box_masks in one comparison per side: (N, 2, k) = x / y overlaps of every column / row
-    both = (b[:, 0:2, None] < edges[4]) & (b[:, 2:4, None] > edges[5])
-    return both[:, 1, :rows].T @ both[:, 0, :cols]  # contiguous rows x cols
+    # _box_masks in one comparison per side: (2, k, N) = x / y overlaps of every column / row
+    bt = b.T
+    both = (bt[0:2, None] < edges[4]) & (bt[2:4, None] > edges[5])
+    return both[1, :rows] @ both[0, :cols].T  # contiguous rows x cols
 
 
 def coverage(xyxy: np.ndarray, image_size: tuple[float, float], rows: int, cols: int) -> np.ndarray:
