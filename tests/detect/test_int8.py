@@ -17,7 +17,7 @@ from clearway.detect.yolo import decode_yolo_stored
 from clearway.errors import InputError
 from clearway.runtime import TensorSpec, dequantize, open_session, pixel_quantizer, quantize
 
-from conftest import asset_path, shared_path
+from support.paths import asset_path, shared_path
 
 INT8_MODELS = ["yolov8n_full_integer_quant.tflite", "yolo11n_full_integer_quant.tflite",
                "ssd_mobilenet_v1_coco_quant.tflite", "fomo_face_detection.tflite"]
