@@ -4,7 +4,7 @@ Target: the reasoning step - zones, tiers and the decision for 20 objects,
 ground check excluded - under 0.2 ms median per frame. The baseline row is the same
 step for an empty frame, measured in the same call; the ground checks on a 640x480
 nearness map are reported alongside (no target), and so is the appearance-based floor check
-(:mod:`.floor`) on a QVGA (320x180, the mcu preset's frame) textured image, against the reasoning
+(:mod:`clearway.reasoning.floor`) on a QVGA (320x180, the mcu preset's frame) textured image, against the reasoning
 step of the same call.
 """
 
@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import ReasoningConfig
-from ..timing import BenchRow, measure
-from ..types import Decision, DepthMap, Detections, HazardWarning
-from .engine import decide
-from .hazard import ground_plane_check, seed_ground_check
-from .stage import floor_of
-from .zones import classify
+from ...config import ReasoningConfig
+from ...reasoning.engine import decide
+from ...reasoning.hazard import ground_plane_check, seed_ground_check
+from ...reasoning.stage import floor_of
+from ...reasoning.zones import classify
+from ...timing import BenchRow, measure
+from ...types import Decision, DepthMap, Detections, HazardWarning
 
 TARGET_MS = 0.2
 
