@@ -88,7 +88,7 @@ SCANNED = {
     "reasoning": ("reasoning/zones.py", "reasoning/hazard.py", "reasoning/nearfield.py", "reasoning/engine.py"),
     "grid": ("grid/projection.py", "grid/direction.py", "grid/smoothing.py"),
     "fusion": ("depth/fusion.py", "depth/forward_path.py"),
-    "detector": ("detect/nms.py",),
+    "detector": ("detect/nms.py", "detect/yolo.py"),
     "stereo": ("stereo/distance.py", "stereo/obstacles.py"),
 }
 

@@ -68,8 +68,8 @@ def select_candidates(cls: np.ndarray, above: float | int, multi_label: bool = F
     return cls[:, ai].argmax(0), ai, best[ai]
 
 
-def nms_candidates(box_rows: np.ndarray, ci: np.ndarray, ai: np.ndarray, scores: np.ndarray, iou: float = 0.45,
-                   max_det: int = 300, box_scale: float | tuple[float, float] = 1.0, agnostic: bool = False,
+def nms_candidates(box_rows: np.ndarray, ci: np.ndarray, ai: np.ndarray, scores: np.ndarray, iou: float,
+                   max_det: int, box_scale: float | tuple[float, float] = 1.0, agnostic: bool = False,
                    max_candidates: int = 30000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The rest of :func:`decode_yolo`: boxes (real ``cx, cy, w, h`` rows ``(4, N)``) of the candidates
     ``ai``, scaled, to corners, then NMS. Returns ``xyxy``, ``scores`` and ``class_id``."""

@@ -50,7 +50,7 @@ def head_layout(shape: tuple[int, ...]) -> tuple[str, int]:
     raise ModelError(f"cannot tell the YOLO head layout of {list(shape)}")
 
 
-def decode_yolo_stored(pred: np.ndarray, spec: TensorSpec, conf: float = 0.25, iou: float = 0.45, max_det: int = 300,
+def decode_yolo_stored(pred: np.ndarray, spec: TensorSpec, conf: float, iou: float, max_det: int,
                        box_scale: float | tuple[float, float] = 1.0, multi_label: bool = False,
                        agnostic: bool = False, max_candidates: int = 30000
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
