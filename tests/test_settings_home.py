@@ -90,10 +90,16 @@ SCANNED = {
     "fusion": ("depth/fusion.py", "depth/forward_path.py"),
     "detector": ("detect/nms.py", "detect/yolo.py"),
     "stereo": ("stereo/distance.py", "stereo/obstacles.py"),
+    "source": ("io/sources.py",),
+    "pipeline": ("io/runner.py",),
+    "speech": ("speech/worker.py", "speech/backends.py"),
+    "bridges": ("bridges/encoded.py",),
 }
 
 
 def _same(literal, default) -> bool:
+    if literal is None:  # "not given / off" is not a repeated setting value
+        return False
     if isinstance(default, (list, tuple)) and isinstance(literal, tuple):
         return tuple(default) == literal
     return type(literal) is type(default) and literal == default

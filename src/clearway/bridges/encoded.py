@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from ..config import BridgesConfig, field_default
 from ..types import FrameResult
 from . import cdr
 from .ros_messages import Camera, encode_jpeg, frame_messages
@@ -21,7 +22,9 @@ class EncodedFrame:
 
 
 def encode_frame(result: FrameResult, stamp_ns: int, *, frame_id: str, grid_frame_id: str, hfov_deg: float,
-                 image: bool = True, jpeg_quality: int = 80, grid_shape: tuple[int, int] | None = None,
+                 image: bool = field_default(BridgesConfig, "image"),
+                 jpeg_quality: int = field_default(BridgesConfig, "jpeg_quality"),
+                 grid_shape: tuple[int, int] | None = None,
                  extra: str = "ros", pause: Callable[[], None] | None = None) -> EncodedFrame:
     """Build and CDR-encode every topic of ``result`` (the JPEG only when ``image``; an all-unknown
     ``grid_shape`` grid when the frame has none). ``pause`` runs between messages: the bridges thread

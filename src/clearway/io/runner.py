@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config import PipelineConfig, field_default
 from ..types import Decision, FrameResult
 from .outputs import OutputsStage
 from .sources import Source
@@ -114,7 +115,8 @@ class Runner:
         on_fail_safe: called with the safe-stop :class:`Decision` when the watchdog fires.
     """
 
-    def __init__(self, source: Source, pipeline: Any, *, stale_after_s: float = 0.5, max_frames: int | None = None,
+    def __init__(self, source: Source, pipeline: Any, *,
+                 stale_after_s: float = field_default(PipelineConfig, "stale_after_s"), max_frames: int | None = None,
                  progress: bool = False, on_result: Callable[[FrameResult], None] | None = None,
                  on_fail_safe: Callable[[Decision], None] | None = None, handle_signals: bool = True):
         self.source = source

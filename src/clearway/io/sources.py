@@ -39,6 +39,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
+from ..config import SourceConfig, field_default
 from ..errors import SourceError
 from ..types import Frame
 from .decode import DEFAULT_MAX_PIXELS, IMAGE_SUFFIXES, check_pixels, decode_image
@@ -93,7 +94,8 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
-def prepare_image(image: np.ndarray, target_width: int | None, grayscale: bool = False) -> np.ndarray:
+def prepare_image(image: np.ndarray, target_width: int | None,
+                  grayscale: bool = field_default(SourceConfig, "grayscale")) -> np.ndarray:
     """The pre-processing of every source frame: :func:`resize_to_width`, then :func:`to_gray` if ``grayscale``."""
     image = resize_to_width(image, target_width)
     return to_gray(image) if grayscale else image
@@ -313,9 +315,14 @@ class Source:
     """
 
     def __init__(self, open_reader: Callable[[], Reader], *, live: bool = False, name: str = "",
-                 target_width: int | None = 640, skip: int = 1, grayscale: bool = False,
-                 stereo_layout: str = "none", reopen: bool = True, max_backoff_s: float = 5.0,
-                 fps: float | None = None, frame_count: int | None = None, prefetch: int = 4,
+                 target_width: int | None = field_default(SourceConfig, "target_width"),
+                 skip: int = field_default(SourceConfig, "skip"),
+                 grayscale: bool = field_default(SourceConfig, "grayscale"),
+                 stereo_layout: str = field_default(SourceConfig, "stereo_layout"),
+                 reopen: bool = field_default(SourceConfig, "reopen"),
+                 max_backoff_s: float = field_default(SourceConfig, "reopen_max_backoff_s"),
+                 fps: float | None = None, frame_count: int | None = None,
+                 prefetch: int = field_default(SourceConfig, "prefetch"),
                  on_event: Callable[[dict[str, Any]], None] | None = None):
         self._open_reader = open_reader
         self.live = live

@@ -23,6 +23,7 @@ import subprocess
 import tempfile
 import wave
 
+from ..config import SpeechConfig, field_default
 from ..errors import MissingExtraError, OutputError
 
 log = logging.getLogger("clearway.speech")
@@ -88,7 +89,8 @@ class EspeakBackend(SpeechBackend):
 
     name = "espeak"
 
-    def __init__(self, voice: str = "en", rate_wpm: int = 175, executable: str | None = None, timeout_s: float = 10):
+    def __init__(self, voice: str = "en", rate_wpm: int = field_default(SpeechConfig, "rate_wpm"),
+                 executable: str | None = None, timeout_s: float = 10):
         exe = executable or shutil.which("espeak-ng") or shutil.which("espeak")
         if exe is None:
             raise MissingExtraError("espeak-ng is not installed (apt-get install espeak-ng)")
@@ -110,7 +112,7 @@ class Pyttsx3Backend(SpeechBackend):
 
     name = "pyttsx3"
 
-    def __init__(self, rate_wpm: int = 175, voice: str | None = None):
+    def __init__(self, rate_wpm: int = field_default(SpeechConfig, "rate_wpm"), voice: str | None = None):
         from ..errors import require
 
         self._pyttsx3 = require("pyttsx3", "tts", "offline speech")
@@ -157,7 +159,7 @@ class GTTSBackend(SpeechBackend):
     format = "mp3"
     online = True
 
-    def __init__(self, language: str = "en", slow: bool = False, tld: str = "com"):
+    def __init__(self, language: str = field_default(SpeechConfig, "language"), slow: bool = False, tld: str = "com"):
         from ..errors import require
 
         self._gtts = require("gtts", "tts", "online speech")
@@ -175,7 +177,9 @@ class GTTSBackend(SpeechBackend):
 BACKENDS = ("auto", "espeak", "pyttsx3", "gtts", "none")
 
 
-def get_backend(name: str = "auto", *, language: str = "en", rate_wpm: int = 175, voice: str | None = None,
+def get_backend(name: str = "auto", *, language: str = field_default(SpeechConfig, "language"),
+                rate_wpm: int = field_default(SpeechConfig, "rate_wpm"),
+                voice: str | None = None,
                 strict: bool = False) -> SpeechBackend:
     """The backend called ``name``; ``"auto"`` = espeak-ng, else pyttsx3, else silent.
 

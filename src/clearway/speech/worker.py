@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config import SpeechConfig, field_default
 from ..errors import OutputError
 from .backends import SpeechBackend
 from .policy import Utterance
@@ -133,8 +134,9 @@ class WavSink:
 class SpeechWorker:
     """Runs a :class:`SpeechBackend` on its own thread with a latest-only slot (see module doc)."""
 
-    def __init__(self, backend: SpeechBackend, *, play: bool = False, player: str | None = None,
-                 sink: WavSink | None = None, stale_after_s: float = 1.5,
+    def __init__(self, backend: SpeechBackend, *, play: bool = field_default(SpeechConfig, "play"),
+                 player: str | None = None,
+                 sink: WavSink | None = None, stale_after_s: float = field_default(SpeechConfig, "stale_after_s"),
                  on_drop: Callable[[Utterance, str], None] | None = None, clock: Callable[[], float] = time.monotonic,
                  history: int = HISTORY):
         self.backend = backend
