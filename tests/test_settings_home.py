@@ -85,10 +85,14 @@ def test_config_owned_parameters_have_no_default_of_their_own(func, params):
 # modules whose functions must not repeat a config field's default as a literal default of a parameter
 # of the same name (the table above names the parameters that are spelled differently)
 SCANNED = {
-    "reasoning": ("reasoning/zones.py", "reasoning/hazard.py", "reasoning/nearfield.py", "reasoning/engine.py"),
+    "reasoning": ("reasoning/zones.py", "reasoning/hazard.py", "reasoning/nearfield.py", "reasoning/engine.py",
+                  "reasoning/messages.py"),
     "grid": ("grid/projection.py", "grid/direction.py", "grid/smoothing.py"),
     "fusion": ("depth/fusion.py", "depth/forward_path.py"),
-    "detector": ("detect/nms.py", "detect/yolo.py"),
+    "detector": ("detect/nms.py", "detect/yolo.py", "detect/factory.py"),
+    "depth": ("depth/estimator.py",),
+    "output": ("io/annotate.py",),
+    "web": ("web/live.py",),
     "stereo": ("stereo/distance.py", "stereo/obstacles.py"),
     "source": ("io/sources.py",),
     "pipeline": ("io/runner.py",),

@@ -32,6 +32,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..config import BridgesConfig, field_default
 from ..errors import OutputError, require
 from ..types import FrameResult, ObstacleGrid
 from .ros_messages import Camera, perception_lost
@@ -137,10 +138,15 @@ class MavlinkBridge:
 
     name = "mavlink"
 
-    def __init__(self, connection: str, *, hfov_deg: float, rate_hz: float = 10.0, min_distance_m: float = 0.3,
-                 max_distance_m: float = 20.0, system_id: int = 1, component_id: int = MAV_COMP_ID_OBSTACLE_AVOIDANCE,
-                 sensor_type: int = MAV_DISTANCE_SENSOR_UNKNOWN, fail_safe: Literal["blocked", "unknown"] = "blocked",
-                 stale_after_s: float = 1.0, baud: int = 57600, heartbeat_s: float = 1.0):
+    def __init__(self, connection: str, *, hfov_deg: float,
+                 rate_hz: float = field_default(BridgesConfig, "mavlink_rate_hz"),
+                 min_distance_m: float = field_default(BridgesConfig, "mavlink_min_distance_m"),
+                 max_distance_m: float = 20.0, system_id: int = field_default(BridgesConfig, "mavlink_system_id"),
+                 component_id: int = field_default(BridgesConfig, "mavlink_component_id"),
+                 sensor_type: int = MAV_DISTANCE_SENSOR_UNKNOWN,
+                 fail_safe: Literal["blocked", "unknown"] = field_default(BridgesConfig, "mavlink_fail_safe"),
+                 stale_after_s: float = 1.0, baud: int = field_default(BridgesConfig, "mavlink_baud"),
+                 heartbeat_s: float = 1.0):
         check_connection(connection)
         mavutil = _mavutil()
         try:

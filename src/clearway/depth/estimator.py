@@ -30,6 +30,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..config import DepthConfig, field_default
 from ..errors import ConfigError, InputError, ModelError
 from ..runtime import PixelQuantizer, pixel_quantizer, quantize
 from ..types import DepthMap, validate_image
@@ -71,8 +72,10 @@ class DepthEstimator:
         seed: seed of the TTA schedule (the same augmentations every frame).
     """
 
-    def __init__(self, session: Any, spec: DepthModelSpec, *, normalise: Literal["minmax", "percentile"] = "minmax",
-                 percentile: tuple[float, float] = (2.0, 98.0), passes: int = 1,
+    def __init__(self, session: Any, spec: DepthModelSpec, *,
+                 normalise: Literal["minmax", "percentile"] = field_default(DepthConfig, "normalise"),
+                 percentile: tuple[float, float] = field_default(DepthConfig, "percentile"),
+                 passes: int = field_default(DepthConfig, "passes"),
                  uncertainty: Literal["auto", "mc_dropout", "tta"] = "tta", mc_session: Any = None, seed: int = 0):
         if len(session.inputs) != 1 or len(session.outputs) < 1:
             raise ModelError(f"{Path(session.path).name}: a depth model needs one input and one output, has "
@@ -260,9 +263,10 @@ def resolve_depth_model(model: str | Path) -> Path:
 
 
 def load_depth_estimator(model: str | Path, *, spec: str | None = None, threads: int | None = None,
-                         normalise: Literal["minmax", "percentile"] = "minmax",
-                         percentile: tuple[float, float] = (2.0, 98.0), passes: int = 1,
-                         uncertainty: Literal["auto", "mc_dropout", "tta"] = "auto",
+                         normalise: Literal["minmax", "percentile"] = field_default(DepthConfig, "normalise"),
+                         percentile: tuple[float, float] = field_default(DepthConfig, "percentile"),
+                         passes: int = field_default(DepthConfig, "passes"),
+                         uncertainty: Literal["auto", "mc_dropout", "tta"] = field_default(DepthConfig, "uncertainty"),
                          dropout_ratio: float | None = None, providers: list[str] | None = None,
                          delegate: str | None = None, seed: int = 0) -> DepthEstimator:
     """Open a depth model (``.onnx`` / ``.tflite`` path or registry name) as a :class:`DepthEstimator`.

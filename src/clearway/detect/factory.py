@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ..config import DetectorConfig, field_default
 from ..errors import ClearwayError, ModelError
 from ..models.cache import resolve_model
 from ..models.labels import embedded_metadata, embedded_names, load_labels, read_labels, shipped_labels
@@ -105,7 +106,8 @@ def _labels_for(path: Path, entry: ModelEntry | None, family: str, labels: Any,
     return {i - offset: n for i, n in enumerate(lines) if i >= offset}
 
 
-def load_detector(model: str | Path, family: str = "auto", labels: Any = None, *, threads: int | None = None,
+def load_detector(model: str | Path, family: str = field_default(DetectorConfig, "family"), labels: Any = None, *,
+                  threads: int | None = None,
                   providers: list[str] | None = None, delegate: str | None = None,
                   delegate_options: Mapping[str, str] | None = None, **options: Any) -> Detector:
     """Load a detector.

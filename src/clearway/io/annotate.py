@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config import OutputConfig, field_default
 from ..types import DepthMap, Detections, Disparity, FrameResult, HazardWarning, ObstacleGrid, Severity, WarningLevel
 
 GREEN = (60, 200, 60)
@@ -233,7 +234,8 @@ def _fps_into(out: np.ndarray, fps: float | None) -> np.ndarray:
     return out
 
 
-def annotate(result: FrameResult, fps: float | None = None, inset: str = "auto") -> np.ndarray:
+def annotate(result: FrameResult, fps: float | None = None,
+             inset: str = field_default(OutputConfig, "inset")) -> np.ndarray:
     """The full overlay of one result: grid, boxes, inset, decision and FPS (a new BGR image)."""
     out = as_bgr(result.frame.image)  # the only copy; everything below draws into it
     _grid_into(out, result.grid)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from ..config import ReasoningConfig, field_default
+
 VOCABULARY: dict[str, dict[str, Mapping[str, str]]] = {
     "en": {
         "templates": {
@@ -92,7 +94,8 @@ class Messages:
     detection below ``min_conf`` is also just an obstacle (its class is a guess).
     """
 
-    def __init__(self, language: str = "en", names: Mapping[str, str] | None = None,
+    def __init__(self, language: str = field_default(ReasoningConfig, "language"),
+                 names: Mapping[str, str] | None = None,
                  allowed: list[str] | tuple[str, ...] | None = None, min_conf: float = 0.0):
         base = VOCABULARY["en"]
         vocab = VOCABULARY.get(language.split("-")[0].lower(), base)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, WebConfig, field_default
 from ..pipeline import Pipeline
 from ..types import Decision, Frame, FrameResult
 
@@ -185,7 +185,8 @@ class LiveProcessor:
             self.stats.t_started = time.monotonic()
             self.stats.t_received = self.stats.t_processed = None
 
-    def view(self, stale_after_s: float = 1.0, now: float | None = None) -> LiveView:
+    def view(self, stale_after_s: float = field_default(WebConfig, "stale_after_s"),
+             now: float | None = None) -> LiveView:
         """The page's view: the newest result, or a fail-safe STOP when perception is stale."""
         now = time.monotonic() if now is None else now
         with self._cond:
