@@ -29,6 +29,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..config import DepthConfig, field_default
 from ..errors import InputError
 
 CONSTANT_NEARNESS = 0.5
@@ -114,7 +115,7 @@ def has_spread(lo: float, hi: float) -> bool:
 
 
 def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax",
-                percentile: tuple[float, float] = (2.0, 98.0)) -> tuple[float, float]:
+                percentile: tuple[float, float] = field_default(DepthConfig, "percentile")) -> tuple[float, float]:
     """``(lo, hi)`` of the finite values: min/max, or the given percentiles (falls back to min/max if equal)."""
     vals = np.asarray(a, np.float32)
     vals = vals[np.isfinite(vals)]
@@ -144,7 +145,7 @@ def scale_range(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 
 def normalise(inverse: np.ndarray, method: Literal["minmax", "percentile"] = "minmax",
-              percentile: tuple[float, float] = (2.0, 98.0)) -> Normalised:
+              percentile: tuple[float, float] = field_default(DepthConfig, "percentile")) -> Normalised:
     """Nearness in ``[0, 1]`` from a map that grows with nearness (see the module notes)."""
     a = np.asarray(inverse, np.float32)
     if a.ndim != 2 or a.size == 0:
@@ -155,7 +156,7 @@ def normalise(inverse: np.ndarray, method: Literal["minmax", "percentile"] = "mi
 
 def to_nearness(raw: np.ndarray, output: Literal["depth", "inverse_depth"], size_hw: tuple[int, int] | None = None,
                 method: Literal["minmax", "percentile"] = "minmax",
-                percentile: tuple[float, float] = (2.0, 98.0)) -> Normalised:
+                percentile: tuple[float, float] = field_default(DepthConfig, "percentile")) -> Normalised:
     """The whole chain for one map: :func:`to_inverse`, bicubic :func:`resize_map` to ``size_hw``, :func:`normalise`."""
     inv = to_inverse(raw, output)
     if size_hw is not None:

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import CameraConfig, field_default
+
 IN_PATH, OUT_OF_PATH, UNKNOWN = 1, 0, -1
 
 
@@ -30,7 +32,8 @@ class EgoCorridor:
     kind: str = "custom"
 
     @classmethod
-    def from_config(cls, geometry_cfg, lateral_offset_m: float = 0.0) -> EgoCorridor:
+    def from_config(cls, geometry_cfg,
+                    lateral_offset_m: float = field_default(CameraConfig, "lateral_offset_m")) -> EgoCorridor:
         g = geometry_cfg
         half = {"walker": g.body_width_m / 2 + g.body_margin_m, "vehicle": g.lane_half_width_m,
                 "robot": g.robot_width_m / 2 + g.robot_margin_m}[g.corridor]

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import GeometryConfig, field_default
 from .priors import priors_for
 
 MIN_ANGLE_DEG, MAX_ANGLE_DEG = 15.0, 75.0
@@ -141,7 +142,8 @@ def horizon_from_lines(image: np.ndarray, segments: np.ndarray | None = None, ma
 
 
 def horizon_from_objects(xyxy: np.ndarray, class_names: Sequence[str], camera_height_m: float, frame_height: int,
-                         priors: Mapping[str, tuple[float, float]] | None = None, row_sigma_px: float = 1.5,
+                         priors: Mapping[str, tuple[float, float]] | None = None,
+                         row_sigma_px: float = field_default(GeometryConfig, "row_sigma_px"),
                          usable: np.ndarray | None = None) -> HorizonCue | None:
     """Horizon row from upright objects of known height standing on the ground; ``None`` when none fit."""
     xyxy = np.asarray(xyxy, np.float64).reshape(-1, 4)

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import GeometryConfig, field_default
 from .camera import CameraModel
 from .combine import CONFLICT_SIGMAS, combine_one
 from .ground import MIN_DENOM
@@ -68,8 +69,10 @@ class ObjectGeometry:
 
 
 def object_geometry(camera: CameraModel, xyxy: np.ndarray, class_names: Sequence[str], *,
-                    horizon_sigma_px: float = 0.0, row_sigma_px: float = 1.5, height_sigma_m: float = 0.05,
-                    size_prior: bool = True, priors: Mapping[str, tuple[float, float]] | None = None,
+                    horizon_sigma_px: float = 0.0, row_sigma_px: float = field_default(GeometryConfig, "row_sigma_px"),
+                    height_sigma_m: float = field_default(GeometryConfig, "height_sigma_m"),
+                    size_prior: bool = field_default(GeometryConfig, "size_prior"),
+                    priors: Mapping[str, tuple[float, float]] | None = None,
                     extra: Sequence[tuple[np.ndarray, np.ndarray]] = (), border_px: float = 1.0) -> ObjectGeometry:
     """Distances, positions and footprints of boxes ``xyxy`` (pixels of ``camera``'s image).
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import StereoConfig
+from ..config import StereoConfig, field_default
 from ..errors import CalibrationError, InputError, MissingExtraError
 from ..types import Disparity
 from .calibration import StereoCalibration
@@ -251,7 +251,8 @@ class StereoMatcher:
         return out
 
 
-def plain_sgbm(left: np.ndarray, right: np.ndarray, num_disparities: int, block_size: int = 5
+def plain_sgbm(left: np.ndarray, right: np.ndarray, num_disparities: int,
+               block_size: int = field_default(StereoConfig, "block_size")
                ) -> tuple[np.ndarray, np.ndarray]:
     """The plain OpenCV baseline of docs/stereo.md: ``cv2.StereoSGBM`` MODE_SGBM_3WAY on grey images,
     ``P1 = 8*bs^2``, ``P2 = 32*bs^2``, ``uniquenessRatio 10``, ``speckleWindowSize 100``,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config import StereoConfig, field_default
 from ..errors import InputError
 from ..types import validate_image
 from .calibration import StereoCalibration
@@ -55,7 +56,8 @@ def row_offsets(left: np.ndarray, right: np.ndarray, max_features: int = 1500) -
     return p2[:, 1] - p1[:, 1]
 
 
-def check_rectified(left: np.ndarray, right: np.ndarray, max_row_offset_px: float = 2.0,
+def check_rectified(left: np.ndarray, right: np.ndarray,
+                    max_row_offset_px: float = field_default(StereoConfig, "max_row_offset_px"),
                     min_matches: int = 20) -> float:
     """Median ``|dy|`` of feature matches; raise :class:`InputError` when the pair is clearly not rectified.
 
