@@ -310,7 +310,9 @@ def analyse_live(seen: dict, expected: list[tuple[str, str]], n_frames: int, rep
             failures.append(f"spoken {text!r} at {t} s is no decision message")
     for (t1, n1, a), (t2, n2, b) in itertools.pairwise(events):
         consecutive = n1 is None or n2 is None or n2 == n1 + 1  # nothing else was accepted in between
-        if consecutive and a == b and t2 - t1 < repeat_delay_s - 1.0:
+        # times are when the page first showed each caption: acceptance + synthesis + the next page
+        # refresh, whose jitter reached 1.2 s in CI; a policy ignoring the delay repeats every frame (~0.25 s)
+        if consecutive and a == b and t2 - t1 < repeat_delay_s / 2:
             failures.append(f"{a!r} spoken again after {t2 - t1:.1f} s (repeat delay {repeat_delay_s} s)")
     spoken_msgs = {m for _, _, m in events}
     lasting = {m for m in messages if sum(1 for s in samples if (s.get("decision") or "").endswith(m)) >= 4}
