@@ -9,7 +9,6 @@ import pytest
 from clearway.config import load_config
 from clearway.errors import ConfigError, InputError
 from clearway.pipeline import Pipeline
-from clearway.reasoning import floor
 from clearway.reasoning.floor import free_height, obstacle_mask
 from clearway.reasoning.stage import floor_of
 from clearway.types import Action, Frame
@@ -25,14 +24,10 @@ def _models(monkeypatch):
 
 
 def floor_check(image: np.ndarray, **settings):
-    """The floor check with the config's defaults, ``settings`` overriding some (e.g. ``horizon_y``)."""
-    if not settings:
-        return floor_of(image, load_config().reasoning)
-    cfg = load_config().reasoning
-    args = dict(rows=cfg.floor_rows, horizon_y=cfg.floor_horizon_y, max_vertical=cfg.floor_max_vertical,
-                min_gradient=cfg.floor_min_gradient, bins=cfg.floor_bins, rare=cfg.floor_rare,
-                min_saturation=cfg.floor_min_saturation, zone_left=cfg.zone_left, zone_right=cfg.zone_right)
-    return floor.floor_check(image, **{**args, **settings})
+    """The floor check with the config's settings; ``settings`` (``reasoning.floor_*`` keys without the
+    prefix, e.g. ``horizon_y``) override some."""
+    cfg = load_config().reasoning.model_copy(update={f"floor_{k}": v for k, v in settings.items()})
+    return floor_of(image, cfg)
 
 
 def walk_frames(indices, width: int = 320) -> dict[int, np.ndarray]:
@@ -59,7 +54,7 @@ def test_obstacle_mask_and_free_height_hand_computed():
     img[1:4, 1:3] = 200
     patch = np.zeros((6, 4), bool)
     patch[4:] = True
-    obst = obstacle_mask(img, patch, bins=32, rare=0.01)
+    obst = obstacle_mask(img, patch, bins=32, rare=0.01, min_saturation=30)
     assert obst.tolist() == (img == 200).tolist()
     # columns 1-2: 2 floor rows below the block's lowest row (row 3); columns 0 and 3 free to the top
     assert free_height(obst, run_px=3).tolist() == pytest.approx([1.0, 2 / 6, 2 / 6, 1.0])

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..types import Action, Decision, ProposalKey, Severity
+from .zones import zone_columns
 
 ZONES = ("left", "center", "right")
 _TAN_67_5 = math.tan(math.radians(67.5))  # |gx| > tan(67.5) |gy|: gradient within 22.5 deg of horizontal
@@ -108,12 +109,6 @@ class FloorCheck:
         return Decision(action, msg, why, Severity.WARNING, ProposalKey.FLOOR.value)
 
 
-def _columns(width: int, zone_left: float, zone_right: float) -> list[tuple[int, int]]:
-    a = max(round(zone_left * width), 1)
-    b = max(round(zone_right * width), a + 1)
-    return [(0, a), (a, b), (b, max(width, b + 1))]
-
-
 def _binned(hsv: np.ndarray, bins: int, min_saturation: int):
     """Per-pixel intensity bin, hue bin and "hue is meaningful" mask (``None`` for a grey image)."""
     if hsv.ndim == 2:
@@ -134,8 +129,7 @@ def _rare(inten, hue, hue_ok, patch: np.ndarray, bins: int, rare: float) -> np.n
     return obst
 
 
-def obstacle_mask(hsv: np.ndarray, patch: np.ndarray, bins: int = 32, rare: float = 0.01,
-                  min_saturation: int = 30) -> np.ndarray:
+def obstacle_mask(hsv: np.ndarray, patch: np.ndarray, bins: int, rare: float, min_saturation: int) -> np.ndarray:
     """Ulrich & Nourbakhsh's classification: ``True`` where a pixel's hue or intensity bin holds under
     ``rare`` of the reference ``patch``'s pixels (hue shares are of all patch pixels).
 
@@ -191,7 +185,7 @@ def floor_check(image: np.ndarray, rows: tuple[float, float], horizon_y: float, 
     r2 = min(max(math.ceil(rows[1] * h), r1 + 2), h)
     inten, hue, hue_ok = _binned(hsv, bins, min_saturation)
     obst = np.empty((h, w), bool)
-    cols = _columns(w, zone_left, zone_right)
+    cols = zone_columns(w, zone_left, zone_right)
     stats = []
     for a, b in cols:
         sl = np.s_[:, a:b]

@@ -19,12 +19,12 @@ when that side is free, else STOP; Center free -> no proposal.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from ..types import Action, Decision, ProposalKey, Severity
+from .zones import zone_columns
 
 RULE = ProposalKey.NEARFIELD.value
 
@@ -77,10 +77,9 @@ def near_shares(metric_m: np.ndarray, range_m: float, rows: tuple[float, float],
     r1 = int(np.clip(rows[0], 0, 1) * h)
     r2 = max(int(np.ceil(np.clip(rows[1], 0, 1) * h)), r1 + 1)
     band = z[r1:r2]
-    cuts = (0, max(round(zone_left * w), 1), max(round(zone_right * w), 2), w)
     out = []
-    for a, b in itertools.pairwise(cuts):
-        block = band[:, a:max(b, a + 1)]
+    for a, b in zone_columns(w, zone_left, zone_right):
+        block = band[:, a:b]
         ok = np.isfinite(block) & (block > 0)
         n = int(ok.sum())
         out.append(float((block[ok] < range_m).sum()) / n if n and n >= min_valid * block.size else float("nan"))

@@ -29,6 +29,14 @@ import numpy as np
 
 from ..types import DepthMap, Detections, Tier, Zone
 
+
+def zone_columns(width: int, zone_left: float, zone_right: float) -> list[tuple[int, int]]:
+    """Pixel column ranges ``[start, stop)`` of the Left / Center / Right zones of an image ``width`` wide,
+    split at the fractions ``zone_left`` / ``zone_right``; each range holds at least one column."""
+    a = max(round(zone_left * width), 1)
+    b = max(round(zone_right * width), a + 1)
+    return [(0, a), (a, b), (b, max(width, b + 1))]
+
 LEFT, CENTER, RIGHT = Zone.LEFT, Zone.CENTER, Zone.RIGHT
 NEAR, MEDIUM, FAR, UNKNOWN = Tier.NEAR, Tier.MEDIUM, Tier.FAR, Tier.UNKNOWN
 ZONES = tuple(Zone)
