@@ -295,7 +295,43 @@ def test_post_processing_runs_at_model_resolution(method):
         np.testing.assert_allclose(d.nearness, expect, atol=1e-6)
         before = nz.to_nearness(raw, "depth", hw, method).nearness  # frame-resolution statistics
         assert np.abs(d.nearness - before).mean() < 0.07
-        metric = np.clip(nz.resize_map(raw, hw), raw.min(), raw.max())
-        metric[~(metric > 0)] = np.nan
+        metric = nz.resize_map(raw, hw, "bilinear")  # a blend of neighbours: within the model's range
+        assert raw.min() > 0 and raw.min() <= np.nanmin(d.metric_m) and np.nanmax(d.metric_m) <= raw.max()
         np.testing.assert_allclose(d.metric_m, metric, rtol=1e-6)
         assert d.uncertainty.shape == hw and not d.uncertainty.any()
+
+
+def test_fastdepth_input_is_the_bilinear_resize_it_was_trained_near(fastdepth):
+    """FastDepth saw nearest-neighbour resizes in training (dwofk/fast-depth), so its spec asks for
+    the cheap bilinear downscale; a spec without that keeps the box filter (INTER_AREA)."""
+    import cv2
+
+    img = _walk_frame()
+    assert fastdepth.spec.downscale == "linear"
+    expect = cv2.cvtColor(cv2.resize(img, (224, 224), interpolation=cv2.INTER_LINEAR), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(fastdepth.network_image(img), expect)
+
+
+def test_other_depth_specs_keep_the_box_filter_downscale(tmp_path):
+    import cv2
+
+    est = load_depth_estimator(red_channel_graph(tmp_path / "midas_small.onnx", [1, 3, 256, 256], [1, 256, 256]))
+    img = _walk_frame()
+    assert est.spec.downscale == "area"
+    expect = cv2.cvtColor(cv2.resize(img, (256, 256), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(est.network_image(img), expect)
+    small = img[:100, :100]  # smaller than the network: upscaled bilinearly
+    expect = cv2.cvtColor(cv2.resize(small, (256, 256), interpolation=cv2.INTER_LINEAR), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(est.network_image(small), expect)
+
+
+def test_metres_with_unknown_pixels_stay_nan_and_positive(fastdepth, monkeypatch):
+    """NaN model pixels stay unknown (NaN) in the frame-sized metres and never leak into the clip."""
+    raw = fastdepth.infer_pixels(fastdepth.network_image(_walk_frame())).copy()
+    raw[:20, :30] = np.nan
+    raw[200:, 200:] = 0.0  # the int8 model's "as near as it can say": not a metric depth
+    monkeypatch.setattr(fastdepth, "passes_raw", lambda small, timings=None: [raw])
+    d = fastdepth.estimate(_walk_frame())
+    assert np.isnan(d.metric_m[:20, :60]).all() and np.isfinite(d.metric_m[100:200, 100:300]).all()
+    assert np.nanmin(d.metric_m) > 0 and np.isfinite(d.nearness).all()
+    assert 0.0 <= d.nearness.min() and d.nearness.max() <= 1.0 and (d.uncertainty[:20, :60] == 1.0).all()

@@ -11,7 +11,10 @@ from hypothesis.extra.numpy import arrays
 from clearway.depth.normalise import (
     CONSTANT_NEARNESS,
     UNKNOWN_NEARNESS,
+    clip_inplace,
     normalise,
+    order_statistics,
+    percentiles,
     resize_map,
     to_inverse,
     to_nearness,
@@ -67,6 +70,40 @@ def test_bicubic_resize_keeps_nan_regions():
     a[0, 0] = np.nan
     r = resize_map(a, (8, 8))
     assert r.shape == (8, 8) and np.isnan(r[:2, :2]).all() and np.isfinite(r[4:, 4:]).all()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 60_000), st.floats(0, 100), st.floats(0, 100), st.integers(0, 2**32 - 1),
+       st.sampled_from(["normal", "ties", "sorted", "reversed", "constant"]))
+def test_percentiles_are_numpys(n, q1, q2, seed, kind):
+    rng = np.random.default_rng(seed)
+    v = {"normal": lambda: rng.standard_normal(n), "ties": lambda: np.round(rng.standard_normal(n) * 3),
+         "sorted": lambda: np.sort(rng.exponential(1.0, n) ** 4), "reversed": lambda: np.sort(rng.random(n))[::-1],
+         "constant": lambda: np.full(n, 2.5)}[kind]().astype(np.float32)
+    q = (min(q1, q2), max(q1, q2))
+    assert percentiles(v, q) == tuple(float(x) for x in np.percentile(v, q))
+
+
+def test_order_statistics_survive_an_unrepresentative_sample():
+    """The strided sample sees only huge values here, so its bracket misses: the count notices and
+    the whole array is partitioned (still exact)."""
+    n = 50_176
+    v = np.random.default_rng(0).random(n).astype(np.float32)
+    v[:: n // 2048] = 1e6  # every sampled position
+    ks = [1003, 1004, 49171, 49172]
+    np.testing.assert_array_equal(order_statistics(v, ks), np.partition(v, ks)[ks])
+    assert percentiles(v, (2, 98)) == tuple(float(x) for x in np.percentile(v, (2, 98)))
+
+
+def test_clip_inplace_is_np_clip():
+    rng = np.random.default_rng(1)
+    a = (rng.standard_normal((359, 640)) * 2).astype(np.float32)
+    expect = np.clip(a, -0.5, 1.0)
+    out = clip_inplace(a, -0.5, 1.0, finite=True)
+    assert out is a and np.array_equal(a, expect)
+    b = a.copy()
+    b[::7, ::5] = np.nan  # NaN needs numpy's clip: OpenCV's min/max would not keep it
+    np.testing.assert_array_equal(clip_inplace(b.copy(), 0.0, 0.5), np.clip(b, 0.0, 0.5))
 
 
 @settings(max_examples=50, deadline=None)

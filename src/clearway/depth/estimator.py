@@ -126,7 +126,8 @@ class DepthEstimator:
         if img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
         h, w = self.input_hw
-        small = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if img.shape[0] > h else cv2.INTER_LINEAR)
+        area = self.spec.downscale == "area" and img.shape[0] > h
+        small = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if area else cv2.INTER_LINEAR)
         if self.spec.colour == "rgb":
             small = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
         return small
@@ -200,15 +201,16 @@ class DepthEstimator:
         mu, sd = mc_statistics(raws)  # Alg. 1 in the model's own units
         inv_mu = nz.to_inverse(mu, self.spec.output)
         # sigma in inverse-depth units: the same for inverse models, delta method |d(1/d)| = sd / d^2 for depth
-        inv_sd = sd if self.spec.output == "inverse_depth" else sd * inv_mu**2
+        if self.passes > 1:
+            inv_sd = sd if self.spec.output == "inverse_depth" else sd * inv_mu**2
         t0 = _add(timings, "depth.uncertainty", t0)
 
         # range, nearness and sigma at the model's resolution; the finished maps are resized once
-        if not np.isfinite(inv_mu).any():
+        unknown = ~np.isfinite(inv_mu)
+        if unknown.all():
             raise InputError(f"{self.path.name}: the model returned no finite depth for this frame")
         lo, hi = nz.value_range(inv_mu, self.normalise, self.percentile)
         nearness = nz.scale_range(inv_mu, lo, hi)
-        unknown = ~np.isfinite(inv_mu)
         sigma = None
         if self.passes > 1:
             s = np.maximum(inv_sd, 0.0)
@@ -217,9 +219,9 @@ class DepthEstimator:
             else:  # constant mean map: any spread at all means "no idea"
                 sigma = np.where(s > 1e-6 * max(abs(lo), 1e-12), UNKNOWN_SIGMA, 0.0).astype(np.float32)
             sigma[unknown | ~np.isfinite(sigma)] = UNKNOWN_SIGMA
-        nearness = nz.resize_map(nearness, frame_hw)
-        np.clip(nearness, 0.0, 1.0, out=nearness)  # bicubic overshoot stays within the range
         bad = nz.resize_mask(unknown, frame_hw) if unknown.any() else None
+        nearness = nz.resize_map(nearness, frame_hw)
+        nz.clip_inplace(nearness, 0.0, 1.0, finite=bad is None)  # bicubic overshoot stays within the range
         if bad is not None:
             nearness[bad] = nz.UNKNOWN_NEARNESS
         if sigma is not None:
@@ -230,10 +232,11 @@ class DepthEstimator:
             sigma[bad] = UNKNOWN_SIGMA
         metric = None
         if self.spec.metric:
-            metric = nz.resize_map(mu, frame_hw)
-            if np.isfinite(mu).any():  # bicubic overshoot stays within the source range
-                metric = np.clip(metric, np.nanmin(mu), np.nanmax(mu), out=metric)
-            metric[~(metric > 0)] = np.nan
+            # metres bilinearly: a blend of neighbouring depths, never one that no neighbour has
+            # (bicubic overshoot at an object's edge would invent a nearer or farther surface)
+            metric = nz.resize_map(mu, frame_hw, "bilinear")
+            if bad is not None or not mu.min() > 0:  # else every pixel blends depths > 0
+                metric[~(metric > 0)] = np.nan
         _add(timings, "depth.postprocess", t0)
         return DepthMap(nearness=nearness, metric_m=metric, uncertainty=sigma, source=self.spec.name)
 

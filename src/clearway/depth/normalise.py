@@ -24,6 +24,7 @@ Documented safe results:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -64,6 +65,8 @@ def to_inverse(raw: np.ndarray, output: Literal["depth", "inverse_depth"]) -> np
     finite depth of the map (a network's zero is "as near as it can say", not infinitely near).
     """
     a = np.asarray(raw, np.float32)
+    if output == "depth" and a.size and a.min() > 0 and np.isfinite(a).all():  # the common case, same values
+        return np.divide(np.float32(1.0), a, dtype=np.float32)
     finite = np.isfinite(a)
     if output == "inverse_depth":
         return np.where(finite, a, np.nan).astype(np.float32)
@@ -98,6 +101,19 @@ def resize_map(a: np.ndarray, size_hw: tuple[int, int], interpolation: str = "bi
     return out
 
 
+def clip_inplace(a: np.ndarray, lo: float, hi: float, *, finite: bool = False) -> np.ndarray:
+    """``np.clip(a, lo, hi, out=a)``. ``finite=True`` promises that ``a`` holds no NaN: a contiguous
+    float32 map is then clipped by OpenCV (the same values, ~25 % cheaper at frame size; OpenCV's
+    min/max do not keep NaN, so the promise matters)."""
+    if finite and a.dtype == np.float32 and a.flags.c_contiguous and a.ndim == 2:
+        import cv2
+
+        cv2.max(a, float(lo), dst=a)
+        cv2.min(a, float(hi), dst=a)
+        return a
+    return np.clip(a, lo, hi, out=a)
+
+
 def resize_mask(mask: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
     """Nearest-neighbour resize of a bool mask to ``(H, W)`` (as :func:`resize_map` places NaN pixels)."""
     import cv2
@@ -118,7 +134,8 @@ def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax
                 percentile: tuple[float, float] = field_default(DepthConfig, "percentile")) -> tuple[float, float]:
     """``(lo, hi)`` of the finite values: min/max, or the given percentiles (falls back to min/max if equal)."""
     vals = np.asarray(a, np.float32)
-    vals = vals[np.isfinite(vals)]
+    finite = np.isfinite(vals)
+    vals = vals.ravel() if finite.all() else vals[finite]
     if vals.size == 0:
         raise InputError("depth map has no finite value (all NaN/inf)")
     lo, hi = float(vals.min()), float(vals.max())
@@ -126,7 +143,7 @@ def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax
         p_lo, p_hi = percentile
         if not 0 <= p_lo < p_hi <= 100:
             raise InputError(f"percentile bounds must satisfy 0 <= lo < hi <= 100, got {percentile}")
-        plo, phi = (float(v) for v in np.percentile(vals, [p_lo, p_hi]))
+        plo, phi = percentiles(vals, (p_lo, p_hi))
         if has_spread(plo, phi):
             lo, hi = plo, phi
     elif method != "minmax":
@@ -134,14 +151,81 @@ def value_range(a: np.ndarray, method: Literal["minmax", "percentile"] = "minmax
     return lo, hi
 
 
+def order_statistics(values: np.ndarray, ranks: Sequence[int]) -> np.ndarray:
+    """The ``ranks``-th smallest of the finite 1-D ``values`` (0-based), exactly as ``np.partition`` would.
+
+    For large arrays each close group of ranks is first bracketed from a sorted strided sample
+    (Floyd & Rivest's idea, CACM 1975): the values inside ``[a, b]`` are counted and only those few
+    are partitioned. When a bracket misses (the count shows it), the whole array is partitioned."""
+    v = np.asarray(values).ravel()
+    ks = np.asarray(ranks, np.intp)
+    n = v.size
+    if n < 8192 or ks.size == 0:
+        return np.partition(v, np.unique(ks))[ks]
+    sample = np.sort(v[:: n // 2048])
+    m = sample.size
+    out = np.empty(ks.size, v.dtype)
+    for group in _rank_groups(ks, n):
+        k_lo, k_hi = int(ks[group].min()), int(ks[group].max())
+        p = min(max(k_lo / n, 1.0 / m), 1.0 - 1.0 / m)
+        margin = 5.0 * np.sqrt(m * p * (1.0 - p)) + 2.0  # 5 sigma of a sample rank
+        r_lo, r_hi = int(np.floor(k_lo / n * m - margin)), int(np.ceil(k_hi / n * m + margin))
+        inside = v >= sample[r_lo] if r_lo >= 0 else np.ones(n, bool)
+        first = n - int(np.count_nonzero(inside))
+        if r_hi < m:
+            inside &= v <= sample[r_hi]
+        picked = v[inside]
+        if not first <= k_lo or first + picked.size <= k_hi:  # the bracket missed: no shortcut
+            return np.partition(v, np.unique(ks))[ks]
+        out[group] = np.partition(picked, np.unique(ks[group] - first))[ks[group] - first]
+    return out
+
+
+def _rank_groups(ks: np.ndarray, n: int) -> list[np.ndarray]:
+    """Indices of ``ks`` in groups of ranks within 1 % of ``n`` of each other (one bracket each)."""
+    order = np.argsort(ks, kind="stable")
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and ks[i] - ks[groups[-1][0]] <= max(1, n // 100):
+            groups[-1].append(int(i))
+        else:
+            groups.append([int(i)])
+    return [np.asarray(g, np.intp) for g in groups]
+
+
+def percentiles(values: np.ndarray, q: Sequence[float]) -> tuple[float, ...]:
+    """``np.percentile(values, q)`` (method ``"linear"``) of a 1-D array of finite floats.
+
+    The same values as numpy (its virtual index ``q / 100 * (n - 1)`` and its two-sided lerp),
+    from :func:`order_statistics` instead of a full partition: at a depth model's 50 k pixels
+    numpy's general path is most of the normalisation's cost."""
+    v = np.asarray(values).ravel()
+    n = v.size
+    idx = np.asarray(q, np.float64) / 100.0 * (n - 1)
+    below = np.floor(idx).astype(np.intp)
+    above = np.minimum(below + 1, n - 1)
+    stats = order_statistics(v, np.concatenate([below, above]))
+    a, b = stats[: below.size], stats[below.size:]
+    t = idx - below
+    diff = b - a
+    out = a + diff * t
+    np.subtract(b, diff * (1 - t), out=out, where=t >= 0.5)
+    return tuple(float(x) for x in out)
+
+
 def scale_range(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """``clip((a - lo) / (hi - lo), 0, 1)``; ``0.5`` everywhere when ``hi <= lo``; NaN -> :data:`UNKNOWN_NEARNESS`."""
     a = np.asarray(a, np.float32)
     if has_spread(lo, hi):
-        out = np.clip((a - lo) / (hi - lo), 0.0, 1.0)
+        out = np.subtract(a, lo, dtype=np.float32)
+        out /= hi - lo
+        np.clip(out, 0.0, 1.0, out=out)
     else:
         out = np.full(a.shape, CONSTANT_NEARNESS, np.float32)
-    return np.where(np.isfinite(a), out, UNKNOWN_NEARNESS).astype(np.float32)
+    finite = np.isfinite(a)
+    if not finite.all():
+        out[~finite] = UNKNOWN_NEARNESS
+    return out
 
 
 def normalise(inverse: np.ndarray, method: Literal["minmax", "percentile"] = "minmax",

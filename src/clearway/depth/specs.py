@@ -45,6 +45,9 @@ class DepthModelSpec:
         allowed_sizes: extra accepted square sides besides ``input_size`` (e.g. 392 for DA-V2).
         name_hints: lower-case substrings of file names that identify the family.
         layout: default tensor layout when the model's input shape does not tell (``"nchw"``/``"nhwc"``).
+        downscale: how a larger frame is resampled to the network size: ``"area"`` (box filter,
+            ``cv2.INTER_AREA``) or ``"linear"`` (``cv2.INTER_LINEAR``, about 10x cheaper). Smaller
+            frames are always upscaled bilinearly.
     """
 
     name: str
@@ -58,6 +61,7 @@ class DepthModelSpec:
     allowed_sizes: tuple[int, ...] = ()
     name_hints: tuple[str, ...] = ()
     layout: Literal["nchw", "nhwc"] = "nchw"
+    downscale: Literal["area", "linear"] = "area"
 
     def accepts_size(self, h: int, w: int) -> bool:
         """Whether a fixed network input of ``h x w`` pixels is valid for this family."""
@@ -78,6 +82,10 @@ FASTDEPTH = DepthModelSpec(
     metric=True,  # trained on NYU-Depth-v2: roughly metres indoors, relative outdoors
     name_hints=("fast_depth", "fastdepth", "fast-depth"),
     layout="nhwc",
+    # trained and evaluated on nearest-neighbour resizes of NYU frames (dwofk/fast-depth,
+    # dataloaders/nyu.py + transforms.py), never on box-filtered ones; the bilinear resize costs
+    # 0.13 ms against INTER_AREA's 1.3 ms and scores the same on the shared GT (docs/depth.md)
+    downscale="linear",
 )
 
 MIDAS_SMALL = DepthModelSpec(

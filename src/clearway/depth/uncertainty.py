@@ -35,10 +35,11 @@ def mc_statistics(samples: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray
     """Mean and unbiased standard deviation over passes (Alg. 1); ``sigma = 0`` for one pass."""
     if len(samples) == 0:
         raise InputError("uncertainty needs at least one pass")
+    if len(samples) == 1:
+        mu = np.array(samples[0], np.float32)  # a copy: the caller's buffer may be reused
+        return mu, np.zeros_like(mu)
     stack = np.stack([np.asarray(s, np.float32) for s in samples])
     mu = stack.mean(axis=0)
-    if len(samples) == 1:
-        return mu, np.zeros_like(mu)
     return mu, stack.std(axis=0, ddof=1).astype(np.float32)
 
 
