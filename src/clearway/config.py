@@ -515,6 +515,9 @@ class BridgesConfig(_Section):
                                                "gives the focal length")
     queue: int = Field(8, ge=1, le=256, description="frames waiting for encoding (live bridges drop the oldest; "
                                                     "an MCAP recording waits instead)")
+    nice: int = Field(10, ge=0, le=19, description="CPU niceness added to the recording / Foxglove work (the bridges "
+                                                   "process and thread) so that it yields the cores to the frame loop; "
+                                                   "0 = the frame loop's priority. MAVLink and a ROS node keep it")
     mavlink: str | None = Field(None, description="pymavlink connection, e.g. udpout:127.0.0.1:14550 (extra 'mavlink')")
     mavlink_baud: int = Field(57600, ge=1, description="baud rate of a serial MAVLink connection")
     mavlink_rate_hz: float = Field(10.0, gt=0, le=100, description="OBSTACLE_DISTANCE messages per second, at most")

@@ -127,6 +127,32 @@ def test_every_message_round_trips_through_cdr():
     assert decoded["annotations"].texts[0].text == "person 0.90 4.0 m"
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 40), st.integers(0, 2**32 - 1), st.booleans())
+def test_rosbags_encoding_is_byte_identical_to_mcap_ros2s(n, seed, tracked):
+    """The encoder (rosbags' generated serialisers) writes the very bytes of mcap-ros2-support's dynamic
+    serialiser, for any number of boxes, unknown distances, tracked or not, empty arrays included."""
+    pytest.importorskip("mcap_ros2")
+    pytest.importorskip("rosbags")
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from clearway.bridges import cdr
+
+    rng = np.random.default_rng(seed)
+    r = make_result()
+    xy, wh = rng.uniform(0, 500, (n, 2)), rng.uniform(1, 120, (n, 2))
+    dist = np.where(rng.random(n) < 0.3, np.nan, rng.uniform(0.5, 30, n))
+    r.detections = Detections(np.hstack([xy, xy + wh]), rng.uniform(0.2, 1.0, n), rng.integers(0, 3, n),
+                              {0: "person", 2: "car"}, distance_m=dist,
+                              track_id=rng.integers(-1, 50, n) if tracked else None)
+    msgs = rm.frame_messages(r, NS + seed, frame_id="cam", grid_frame_id="grid",
+                             camera=rm.Camera.from_hfov(640, 480, 60.0), jpeg=bytes(rng.integers(0, 256, 999, np.uint8)))
+    for topic in TOPICS:
+        if topic.key in msgs:
+            reference = serialize_dynamic(topic.datatype, msgdef(topic.datatype))[topic.datatype]
+            assert cdr.encode(topic.datatype, msgs[topic.key]) == bytes(reference(msgs[topic.key])), topic.key
+
+
 @settings(max_examples=80, deadline=None)  # the machine is shared: no per-example deadline
 @given(st.floats(10, 170), st.integers(64, 4000), st.floats(0.05, 0.95))
 def test_back_projection_inverts_projection(hfov, width, u_share):

@@ -71,6 +71,32 @@ def test_messages_are_built_and_encoded_outside_the_frame_process(tmp_path, monk
     assert set(summary.statistics.channel_message_counts.values()) == {5}
 
 
+@pytest.mark.skipif(not hasattr(os, "getpriority") or not sys.platform.startswith("linux"),
+                    reason="per-thread niceness is Linux's")
+def test_recording_work_yields_the_cores_to_the_frame_loop(tmp_path):
+    """bridges.nice: the bridges process and the bridges thread run at a lower CPU priority than the
+    frame loop; MAVLink (a drone's obstacle input) keeps the frame loop's priority."""
+    from clearway.bridges.stage import build
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    stage = build(_cfg(tmp_path / "n.mcap", mavlink="udpout:127.0.0.1:14599"))
+    try:
+        stage(make_result(0, 0.0))
+        assert _wait(lambda: stage._worker.native_id is not None and stage.mavlink._worker.native_id is not None)
+        assert os.getpriority(os.PRIO_PROCESS, stage.process.pid) == min(19, base + 10)
+        assert _wait(lambda: os.getpriority(os.PRIO_PROCESS, stage._worker.native_id) == min(19, base + 10))
+        assert os.getpriority(os.PRIO_PROCESS, stage.mavlink._worker.native_id) == base
+        assert os.getpriority(os.PRIO_PROCESS, 0) == base  # the frame loop itself is untouched
+    finally:
+        stage.close()
+    same = build(_cfg(tmp_path / "m.mcap", nice=0))
+    try:
+        same(make_result(0, 0.0))
+        assert os.getpriority(os.PRIO_PROCESS, same.process.pid) == base
+    finally:
+        same.close()
+
+
 def test_process_and_thread_write_the_same_bytes(tmp_path):
     """The worker process writes exactly what the in-process path (kept for the rclpy node) writes."""
     from clearway.bridges.stage import build

@@ -55,6 +55,8 @@ class ProcessSpec:
     frame_id: str
     grid_frame_id: str
     grid_shape: tuple[int, int]
+    nice: int = 0
+    """Niceness the child adds to its own (``bridges.nice``), so that it yields the cores to the frame loop."""
 
 
 @dataclass
@@ -131,6 +133,8 @@ def serve(rx: Connection, tx: Connection) -> None:
     from .ros_schemas import TOPIC_BY_KEY, TOPICS
 
     spec: ProcessSpec = rx.recv()
+    if spec.nice > 0 and hasattr(os, "nice"):
+        os.nice(spec.nice)  # the whole child: it observes, the frame loop decides
     try:
         sinks = _open_sinks(spec)
         for topic in TOPICS:

@@ -165,9 +165,10 @@ def _det_id(dets: Detections, i: int) -> str:
     return ""
 
 
-def _hypotheses(dets: Detections, i: int, pose: dict[str, Any]) -> list[dict[str, Any]]:
-    """``vision_msgs/ObjectHypothesisWithPose[]`` of detection ``i``: its class name, score and pose."""
-    return [{"hypothesis": {"class_id": str(dets.class_name[i]), "score": float(dets.confidence[i])}, "pose": pose}]
+def _hypotheses(dets: Detections, names: np.ndarray, i: int, pose: dict[str, Any]) -> list[dict[str, Any]]:
+    """``vision_msgs/ObjectHypothesisWithPose[]`` of detection ``i``: its class name (``names`` =
+    ``dets.class_name``, computed once per message), score and pose."""
+    return [{"hypothesis": {"class_id": str(names[i]), "score": float(dets.confidence[i])}, "pose": pose}]
 
 
 def detection_2d_array(dets: Detections | None, camera: Camera, ns: int, frame_id: str) -> dict[str, Any]:
@@ -180,11 +181,12 @@ def detection_2d_array(dets: Detections | None, camera: Camera, ns: int, frame_i
     if dets is None or not len(dets):
         return {"header": h, "detections": out}
     xyz, sigma = positions(dets, camera)
+    names = dets.class_name
     for i in range(len(dets)):
         x1, y1, x2, y2 = (float(v) for v in dets.xyxy[i])
         out.append({
             "header": h,
-            "results": _hypotheses(dets, i, _pose(xyz[i], sigma[i])),
+            "results": _hypotheses(dets, names, i, _pose(xyz[i], sigma[i])),
             "bbox": {"center": {"position": {"x": (x1 + x2) / 2, "y": (y1 + y2) / 2}, "theta": 0.0},
                      "size_x": x2 - x1, "size_y": y2 - y1},
             "id": _det_id(dets, i),
@@ -202,13 +204,14 @@ def detection_3d_array(dets: Detections | None, camera: Camera, ns: int, frame_i
     if dets is None or not len(dets):
         return {"header": h, "detections": out}
     xyz, sigma = positions(dets, camera)
+    names = dets.class_name
     for i in np.flatnonzero(np.isfinite(xyz).all(axis=1)):
         x1, y1, x2, y2 = (float(v) for v in dets.xyxy[i])
         z = float(xyz[i, 2])
         pose = _pose(xyz[i], sigma[i])
         out.append({
             "header": h,
-            "results": _hypotheses(dets, int(i), pose),
+            "results": _hypotheses(dets, names, int(i), pose),
             "bbox": {"center": pose["pose"],
                      "size": {"x": (x2 - x1) * abs(z) / camera.fx, "y": (y2 - y1) * abs(z) / camera.fy, "z": 0.0}},
             "id": _det_id(dets, int(i)),

@@ -111,7 +111,8 @@ class BridgesStage:
         if self.sinks:
             self._worker = BridgeWorker("bridges", self._encode_and_publish, depth=self.cfg.queue,
                                         policy="block" if mcap is not None else "drop_oldest",
-                                        tick=self._check_stale, tick_s=min(0.25, self.stale_after_s / 4))
+                                        tick=self._check_stale, tick_s=min(0.25, self.stale_after_s / 4),
+                                        nice=0 if ros_node is not None else self.cfg.nice)
 
     def _check_stale(self) -> None:
         """No frame for ``pipeline.stale_after_s``: publish a fail-safe decision and an all-unknown grid.
@@ -311,7 +312,7 @@ def build(config: Config | None = None, *, worker_process: bool | None = None) -
                 foxglove=None if not cfg.foxglove else {"endpoint": cfg.foxglove, "prefix": cfg.topic_prefix,
                                                         "backlog": cfg.foxglove_backlog},
                 frame_id=cfg.frame_id, grid_frame_id=cfg.grid_frame_id,
-                grid_shape=(config.grid.rows, config.grid.cols))
+                grid_shape=(config.grid.rows, config.grid.cols), nice=cfg.nice)
             process = BridgeProcess(spec)
             opened.append(process)
             if process.foxglove is not None:

@@ -10,6 +10,7 @@ goes on with the next item; ``tick`` (if given) runs every ``tick_s`` seconds on
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -18,6 +19,19 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 _STOP = object()
+
+
+def lower_priority(nice: int, tid: int | None = None) -> bool:
+    """Add ``nice`` to the niceness of thread ``tid`` (default: the calling thread; Linux schedules threads
+    one by one, elsewhere this is the whole process). ``False`` where the OS refuses or has no niceness."""
+    if nice <= 0 or not hasattr(os, "setpriority"):
+        return False
+    try:
+        who = threading.get_native_id() if tid is None else tid
+        os.setpriority(os.PRIO_PROCESS, who, min(19, os.getpriority(os.PRIO_PROCESS, who) + nice))
+        return True
+    except OSError:
+        return False
 
 
 @dataclass
@@ -37,10 +51,11 @@ class BridgeWorker:
 
     def __init__(self, name: str, handler: Callable[[Any], None], *, depth: int = 8,
                  policy: Literal["drop_oldest", "block"] = "drop_oldest",
-                 tick: Callable[[], None] | None = None, tick_s: float = 1.0):
+                 tick: Callable[[], None] | None = None, tick_s: float = 1.0, nice: int = 0):
         if depth < 1:
             raise ValueError("depth must be >= 1")
-        self.name, self.policy = name, policy
+        self.name, self.policy, self.nice = name, policy, nice
+        self.native_id: int | None = None
         self.stats = WorkerStats()
         self._handler, self._tick, self._tick_s = handler, tick, tick_s
         self._queue: queue.Queue = queue.Queue(maxsize=depth)
@@ -78,6 +93,9 @@ class BridgeWorker:
             self.stats.last_error = f"{type(exc).__name__}: {exc}"
 
     def _loop(self) -> None:
+        self.native_id = threading.get_native_id()
+        if self.nice:
+            lower_priority(self.nice)
         next_tick = time.monotonic()
         while True:
             if self._tick is not None and time.monotonic() >= next_tick:
