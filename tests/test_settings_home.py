@@ -97,9 +97,9 @@ SCANNED = {
     "web": ("web/live.py",),
     "stereo": ("stereo/distance.py", "stereo/obstacles.py", "stereo/rectify.py", "stereo/disparity.py"),
     "source": ("io/sources.py",),
-    "pipeline": ("io/runner.py",),
+    "pipeline": ("io/runner.py", "bridges/mavlink.py"),
     "speech": ("speech/worker.py", "speech/backends.py"),
-    "bridges": ("bridges/encoded.py",),
+    "bridges": ("bridges/encoded.py", "bridges/mavlink.py"),
 }
 
 
@@ -186,3 +186,18 @@ def test_pipeline_concurrency_default_is_the_configs():
 
     default = inspect.signature(Pipeline).parameters["concurrent"].default
     assert default == C.field_default(C.PipelineConfig, "concurrent")
+
+
+def test_the_mavlink_senders_defaults_are_the_configs():
+    """``MavlinkBridge`` used on its own (the Python API) behaves as ``clearway run --mavlink``: its
+    staleness limit is the pipeline's (it once said 1.0 s against the pipeline's 0.5 s)."""
+    pytest.importorskip("pymavlink")
+    from clearway.bridges.mavlink import MavlinkBridge
+
+    sig = inspect.signature(MavlinkBridge.__init__).parameters
+    owners = {"rate_hz": "bridges.mavlink_rate_hz", "min_distance_m": "bridges.mavlink_min_distance_m",
+              "system_id": "bridges.mavlink_system_id", "component_id": "bridges.mavlink_component_id",
+              "fail_safe": "bridges.mavlink_fail_safe", "baud": "bridges.mavlink_baud",
+              "stale_after_s": "pipeline.stale_after_s"}
+    for name, owner in owners.items():
+        assert sig[name].default == C.field_default(*_field(owner)), f"MavlinkBridge({name}=...) is not {owner}"

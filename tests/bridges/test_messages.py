@@ -145,8 +145,9 @@ def test_rosbags_encoding_is_byte_identical_to_mcap_ros2s(n, seed, tracked):
     r.detections = Detections(np.hstack([xy, xy + wh]), rng.uniform(0.2, 1.0, n), rng.integers(0, 3, n),
                               {0: "person", 2: "car"}, distance_m=dist,
                               track_id=rng.integers(-1, 50, n) if tracked else None)
+    jpeg = bytes(rng.integers(0, 256, 999, np.uint8))
     msgs = rm.frame_messages(r, NS + seed, frame_id="cam", grid_frame_id="grid",
-                             camera=rm.Camera.from_hfov(640, 480, 60.0), jpeg=bytes(rng.integers(0, 256, 999, np.uint8)))
+                             camera=rm.Camera.from_hfov(640, 480, 60.0), jpeg=jpeg)
     for topic in TOPICS:
         if topic.key in msgs:
             reference = serialize_dynamic(topic.datatype, msgdef(topic.datatype))[topic.datatype]

@@ -32,7 +32,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..config import BridgesConfig, field_default
+from ..config import BridgesConfig, PipelineConfig, field_default
 from ..errors import OutputError, require
 from ..types import FrameResult, ObstacleGrid
 from .ros_messages import Camera, perception_lost
@@ -145,7 +145,8 @@ class MavlinkBridge:
                  component_id: int = field_default(BridgesConfig, "mavlink_component_id"),
                  sensor_type: int = MAV_DISTANCE_SENSOR_UNKNOWN,
                  fail_safe: Literal["blocked", "unknown"] = field_default(BridgesConfig, "mavlink_fail_safe"),
-                 stale_after_s: float = 1.0, baud: int = field_default(BridgesConfig, "mavlink_baud"),
+                 stale_after_s: float = field_default(PipelineConfig, "stale_after_s"),
+                 baud: int = field_default(BridgesConfig, "mavlink_baud"),
                  heartbeat_s: float = 1.0):
         check_connection(connection)
         mavutil = _mavutil()
