@@ -24,7 +24,7 @@ from clearway.batch.report import comparable, write_run_report
 from clearway.batch.scheduler import BatchOptions, WorkerSpec, run_batch
 from clearway.cli.main import cli
 from clearway.config import load_config
-from clearway.errors import ConfigError, InputError
+from clearway.errors import ClearwayError, ConfigError, InputError
 
 from support.paths import shared_path
 
@@ -241,6 +241,20 @@ class _Mjpeg(BaseHTTPRequestHandler):
             except OSError:
                 return
             time.sleep(0.03)
+
+
+def test_ray_workers_see_the_drivers_clearway_settings_set_after_ray_started(tmp_path, ray_local, video,
+                                                                              monkeypatch):
+    """Settings made after Ray started (a notebook, a test fixture) reach the batch workers: here an
+    empty model folder and cache, so the workers must fail naming that cache, not find the model
+    through the environment Ray started with (or name the default cache)."""
+    empty = tmp_path / "empty"
+    (empty / "models").mkdir(parents=True)
+    monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(empty / "models"))
+    monkeypatch.setenv("CLEARWAY_CACHE", str(empty / "cache"))
+    with pytest.raises(ClearwayError, match="could not start") as err:
+        run_batch(plan_inputs([video]), tmp_path / "out", _spec(), BatchOptions(workers=1, progress=False))
+    assert str(empty / "cache") in str(err.value)
 
 
 def test_live_streams_each_get_a_worker_and_reconnect(tmp_path, ray_local, model_path):

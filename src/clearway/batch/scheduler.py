@@ -198,6 +198,11 @@ def _actor_classes(ray: Any) -> tuple[Any, Any]:
     return ProgressBoard, BatchActor
 
 
+def clearway_environment() -> dict[str, str]:
+    """The driver's ``CLEARWAY_*`` variables (model path, cache, fixtures, link key) for the Ray workers."""
+    return {k: v for k, v in os.environ.items() if k.startswith("CLEARWAY_")}
+
+
 def _init_ray(ray: Any, options: BatchOptions, n_actors: int) -> bool:
     """Start or join Ray; True when this call started it (and so must stop it)."""
     if ray.is_initialized():
@@ -228,8 +233,15 @@ def _run_ray(items: list[BatchInput], out: Path, spec: WorkerSpec, options: Batc
     try:
         board = ProgressBoard.remote()
 
+        # the workers see the driver's clearway settings (model path, cache, fixtures), also when Ray was
+        # started before they were set and on a cluster (whose nodes see the same paths, docs/batch.md)
+        env = clearway_environment()
+        actor_options: dict[str, Any] = {"num_cpus": options.cpus_per_worker}
+        if env:
+            actor_options["runtime_env"] = {"env_vars": env}
+
         def new_actor() -> Any:
-            actor = BatchActor.options(num_cpus=options.cpus_per_worker).remote(spec)
+            actor = BatchActor.options(**actor_options).remote(spec)
             actors.append(actor)
             return actor
 
