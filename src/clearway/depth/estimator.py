@@ -14,10 +14,12 @@ The returned :class:`~clearway.types.DepthMap` is at the image's resolution:
 
 Post-processing runs at the model's output resolution (224 x 224 for FastDepth): the range
 ``(lo, hi)`` (min-max or percentiles), nearness and sigma are computed there and the finished
-maps are resized to the frame once (bicubic, clipped to their ranges; unknown pixels by nearest
-neighbour). 8-bit models whose input quantisation makes it exact are fed the stored pixel
-values directly (:func:`clearway.runtime.pixel_quantizer`, e.g. FastDepth's uint8 ``/255``
-input is the pixels themselves).
+maps are resized to the frame once (nearness and sigma bicubically, clipped to their ranges; metres
+bilinearly; unknown pixels by nearest neighbour). The frame goes to the network size as its spec
+says (``DepthModelSpec.downscale``: bilinear for FastDepth, box filter for the others). 8-bit
+models whose input quantisation makes it exact are fed the stored pixel values directly
+(:func:`clearway.runtime.pixel_quantizer`, e.g. FastDepth's uint8 ``/255`` input is the pixels
+themselves).
 """
 
 from __future__ import annotations
