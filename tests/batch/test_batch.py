@@ -11,7 +11,7 @@ import os
 import signal
 import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import ThreadingHTTPServer
 from pathlib import Path
 
 import cv2
@@ -26,6 +26,7 @@ from clearway.cli.main import cli
 from clearway.config import load_config
 from clearway.errors import ClearwayError, ConfigError, InputError
 
+from support.media import mjpeg_handler
 from support.paths import shared_path
 
 FRAMES = 16
@@ -224,23 +225,9 @@ def test_ray_batch_eval_equals_clearway_eval(tmp_path, ray_local):
     assert comparable([r.to_dict() for o in outcomes for r in o.evals]) == comparable(serial)
 
 
-class _Mjpeg(BaseHTTPRequestHandler):
-    def log_message(self, *args):
-        pass
-
-    def do_GET(self):
-        self.send_response(200)
-        self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
-        self.end_headers()
-        for i in range(12):  # then the connection ends: the source must reconnect
-            img = np.full((120, 160, 3), (i * 20) % 256, np.uint8)
-            jpg = cv2.imencode(".jpg", img)[1].tobytes()
-            try:
-                self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpg)
-                                 + jpg + b"\r\n")
-            except OSError:
-                return
-            time.sleep(0.03)
+# 12 flat grey frames per connection, then it ends: the source must reconnect
+_MJPEG = mjpeg_handler(lambda i: np.full((120, 160, 3), (i * 20) % 256, np.uint8), frames_per_connection=12,
+                       interval_s=0.03)
 
 
 def test_ray_workers_see_the_drivers_clearway_settings_set_after_ray_started(tmp_path, ray_local, video,
@@ -258,7 +245,7 @@ def test_ray_workers_see_the_drivers_clearway_settings_set_after_ray_started(tmp
 
 
 def test_live_streams_each_get_a_worker_and_reconnect(tmp_path, ray_local, model_path):
-    servers = [ThreadingHTTPServer(("127.0.0.1", 0), _Mjpeg) for _ in range(2)]
+    servers = [ThreadingHTTPServer(("127.0.0.1", 0), _MJPEG) for _ in range(2)]
     for s in servers:
         threading.Thread(target=s.serve_forever, daemon=True).start()
     urls = [f"http://127.0.0.1:{s.server_address[1]}/cam{i}.mjpg" for i, s in enumerate(servers)]

@@ -1,7 +1,7 @@
 import socket
 import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import ThreadingHTTPServer
 
 import cv2
 import numpy as np
@@ -14,7 +14,7 @@ from clearway.errors import SourceError
 from clearway.io.sources import Source, open_source, parse_spec, resize_to_width, split_side_by_side
 
 from support.fake_stages import FakeLive
-from support.media import synthetic, write_avi
+from support.media import mjpeg_handler, synthetic, write_avi
 from support.paths import shared_path
 
 
@@ -211,28 +211,8 @@ def test_close_stops_reader_thread():
     assert len(list(it)) <= 1  # at most the frame already captured; then the iterator ends
 
 
-class _MjpegHandler(BaseHTTPRequestHandler):
-    frames_per_connection = 15
-
-    def log_message(self, *args):
-        pass
-
-    def do_GET(self):
-        self.send_response(200)
-        self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
-        self.end_headers()
-        for i in range(self.frames_per_connection):
-            jpg = cv2.imencode(".jpg", synthetic(i))[1].tobytes()
-            try:
-                self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpg)
-                                 + jpg + b"\r\n")
-            except OSError:
-                return
-            time.sleep(0.01)
-
-
 def test_http_mjpeg_stream_on_loopback_reconnects():
-    server = ThreadingHTTPServer(("127.0.0.1", 0), _MjpegHandler)
+    server = ThreadingHTTPServer(("127.0.0.1", 0), mjpeg_handler())
     threading.Thread(target=server.serve_forever, daemon=True).start()
     url = f"http://127.0.0.1:{server.server_address[1]}/video.mjpg"
     try:

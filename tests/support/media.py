@@ -1,6 +1,10 @@
-"""Small media files built on the fly: numbered frames, MJPG videos, constant-output ONNX models."""
+"""Small media built on the fly: numbered frames, MJPG videos, an MJPEG HTTP stream, constant-output ONNX models."""
 
 from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler
 
 import cv2
 import numpy as np
@@ -14,6 +18,31 @@ def synthetic(i, w=160, h=120):
     img[:, :, 0] = (i * 7) % 256
     cv2.putText(img, str(i), (10, h // 2), cv2.FONT_HERSHEY_SIMPLEX, 1.2, (255, 255, 255), 2)
     return img
+
+
+def mjpeg_handler(frame: Callable[[int], np.ndarray] = synthetic, frames_per_connection: int = 15,
+                  interval_s: float = 0.01) -> type[BaseHTTPRequestHandler]:
+    """An HTTP handler serving ``multipart/x-mixed-replace`` JPEG frames ``frame(0..n-1)``, one every
+    ``interval_s``; then the connection ends, so a live source has to reconnect."""
+
+    class MjpegHandler(BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+            self.end_headers()
+            for i in range(frames_per_connection):
+                jpg = cv2.imencode(".jpg", frame(i))[1].tobytes()
+                try:
+                    self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n"
+                                     % len(jpg) + jpg + b"\r\n")
+                except OSError:
+                    return
+                time.sleep(interval_s)
+
+    return MjpegHandler
 
 
 def write_avi(path, n, w=160, h=120):
