@@ -50,15 +50,12 @@ def rosbags_decoder(schemas):
     """A rosbags typestore with every schema of an MCAP file registered from its embedded ``ros2msg`` text."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+    from clearway.bridges.ros_schemas import split_msgdef
+
     store = get_typestore(Stores.EMPTY)
     types = {}
     for schema in schemas:
-        parts = schema.data.decode().split("=" * 80 + "\n")
-        types.update(get_types_from_msg(parts[0], schema.name))
-        for part in parts[1:]:
-            head, _, body = part.partition("\n")
-            assert head.startswith("MSG: ")
-            pkg, name = head[5:].strip().split("/")
-            types.update(get_types_from_msg(body, f"{pkg}/msg/{name}"))
+        for name, text in split_msgdef(schema.name, schema.data.decode()).items():
+            types.update(get_types_from_msg(text, name))
     store.register(types)
     return store

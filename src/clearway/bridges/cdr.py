@@ -19,22 +19,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import require
-from .ros_schemas import TOPICS, msgdef
+from .ros_schemas import TOPICS, msgdef, split_msgdef
 
 _NUMPY = {"bool": np.bool_, "byte": np.uint8, "char": np.uint8, "uint8": np.uint8, "int8": np.int8,
           "uint16": np.uint16, "int16": np.int16, "uint32": np.uint32, "int32": np.int32,
           "uint64": np.uint64, "int64": np.int64, "float32": np.float32, "float64": np.float64}
-
-
-def _definitions(datatype: str) -> dict[str, str]:
-    """``{pkg/msg/Type: ros2msg text}`` of ``datatype`` and every type it uses."""
-    parts = msgdef(datatype).split("=" * 80 + "\n")
-    out = {datatype: parts[0]}
-    for part in parts[1:]:
-        head, _, body = part.partition("\n")
-        pkg, name = head.removeprefix("MSG: ").strip().split("/")
-        out[f"{pkg}/msg/{name}"] = body
-    return out
 
 
 @cache
@@ -44,7 +33,7 @@ def _store(extra: str = "ros") -> Any:
     store = typesys.get_typestore(typesys.Stores.EMPTY)
     types: dict[str, Any] = {}
     for topic in TOPICS:
-        for name, text in _definitions(topic.datatype).items():
+        for name, text in split_msgdef(topic.datatype, msgdef(topic.datatype)).items():
             types.update(typesys.get_types_from_msg(text, name))
     store.register(types)
     return store

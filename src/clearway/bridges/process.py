@@ -131,10 +131,10 @@ def serve(rx: Connection, tx: Connection) -> None:
     from .encoded import EncodedFrame
     from .ros_messages import frame_messages
     from .ros_schemas import TOPIC_BY_KEY, TOPICS
+    from .worker import lower_priority
 
     spec: ProcessSpec = rx.recv()
-    if spec.nice > 0 and hasattr(os, "nice"):
-        os.nice(spec.nice)  # the whole child: it observes, the frame loop decides
+    lower_priority(spec.nice)  # before the sinks start their threads, which inherit it: the child observes
     try:
         sinks = _open_sinks(spec)
         for topic in TOPICS:

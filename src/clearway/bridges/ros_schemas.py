@@ -104,6 +104,20 @@ def msgdef(datatype: str) -> str:
     return "\n".join(parts) + "\n"
 
 
+def split_msgdef(datatype: str, text: str) -> dict[str, str]:
+    """The inverse of :func:`msgdef`: ``{pkg/msg/Type: its own ros2msg text}`` for ``datatype`` and every
+    ``MSG:`` section of ``text`` (a schema as written to an MCAP file)."""
+    parts = text.split(_SEPARATOR + "\n")
+    out = {datatype: parts[0]}
+    for part in parts[1:]:
+        head, _, body = part.partition("\n")
+        if not head.startswith("MSG: "):
+            raise ValueError(f"{datatype}: a schema section starts with {head!r}, not 'MSG: pkg/Type'")
+        pkg, name = head[5:].strip().split("/")
+        out[f"{pkg}/msg/{name}"] = body
+    return out
+
+
 _INFINITE = "{sec: 2147483647, nsec: 4294967295}"
 
 

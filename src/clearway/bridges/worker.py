@@ -21,14 +21,14 @@ from typing import Any, Literal
 _STOP = object()
 
 
-def lower_priority(nice: int, tid: int | None = None) -> bool:
-    """Add ``nice`` to the niceness of thread ``tid`` (default: the calling thread; Linux schedules threads
-    one by one, elsewhere this is the whole process). ``False`` where the OS refuses or has no niceness."""
+def lower_priority(nice: int) -> bool:
+    """Add ``nice`` to the calling thread's niceness (Linux schedules threads one by one; threads it
+    starts afterwards inherit it). ``False`` where the OS refuses or has no niceness."""
     if nice <= 0 or not hasattr(os, "setpriority"):
         return False
     try:
-        who = threading.get_native_id() if tid is None else tid
-        os.setpriority(os.PRIO_PROCESS, who, min(19, os.getpriority(os.PRIO_PROCESS, who) + nice))
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + nice))
         return True
     except OSError:
         return False
@@ -94,8 +94,7 @@ class BridgeWorker:
 
     def _loop(self) -> None:
         self.native_id = threading.get_native_id()
-        if self.nice:
-            lower_priority(self.nice)
+        lower_priority(self.nice)
         next_tick = time.monotonic()
         while True:
             if self._tick is not None and time.monotonic() >= next_tick:
