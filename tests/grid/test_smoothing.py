@@ -61,6 +61,18 @@ def test_equals_brute_force_majority(n, rows, cols, frames, method, seed):
         np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("method", ["auto", "counts"])
+def test_strided_and_non_bool_grids_are_read_as_their_values(method):
+    """Grids that are views (transposed, sliced) or 0/1 integers smooth like their bool copies."""
+    rng = np.random.default_rng(7)
+    frames = rng.random((9, 12, 16)) < 0.5
+    views = [frames[0, ::2, ::2], frames[1].T[:6, :8], frames[2, 1::2, 1::2], frames[3, :6, :8].astype(np.uint8),
+             frames[4, ::-2, ::-2], frames[5, :6, 8:], frames[6].T[::2, ::2].T, frames[7, 6:, :8]]
+    sm, ref = TemporalSmoother(6, 8, 5, method=method), TemporalSmoother(6, 8, 5, method=method)
+    for v in views:
+        np.testing.assert_array_equal(sm.update(v), ref.update(np.array(v, bool, order="C")))
+
+
 def test_reset_empties_buffer():
     sm = TemporalSmoother(1, 1, 5)
     for _ in range(5):

@@ -85,8 +85,8 @@ class TemporalSmoother:
         if self._shift:
             h = self._hist
             np.add(h, h, out=h)  # shift the registers left by one (uint8 wraps: the oldest bit leaves)
-            np.bitwise_or(h, grid, out=h)
-            return self._luts[self.length][h]
+            np.bitwise_or(h, grid.view(np.uint8), out=h)  # the same bytes, without a bool -> uint8 cast
+            return self._luts[self.length].take(h)
         slot = self._ring[self._pos]
         np.subtract(self._count, slot, out=self._count)  # the oldest grid leaves (zeros while filling)
         np.copyto(slot, grid)
