@@ -63,13 +63,6 @@ class Dataset:
     classes: list[str]
     issues: list[Issue] = field(default_factory=list)
 
-    def class_counts(self) -> dict[str, int]:
-        counts = {c: 0 for c in self.classes}
-        for s in self.samples:
-            for b in s.boxes:
-                counts[b.name] = counts.get(b.name, 0) + 1
-        return counts
-
 
 def ordered_classes(samples: list[Sample], declared: list[str] | None = None) -> list[str]:
     """Declared class names first (their order), then any other name in order of first appearance."""

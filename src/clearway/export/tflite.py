@@ -38,11 +38,6 @@ def find_onnx2tf() -> Path | None:
     return None
 
 
-def tflite_status() -> str:
-    exe = find_onnx2tf()
-    return f"onnx2tf at {exe}" if exe else "onnx2tf not found (make tflite-env)"
-
-
 def export_tflite_int8(float_model: str | Path, out: str | Path, images: Sequence[Path], names: list[str],
                        n: int = 100, timeout_s: float = 1800, seed: int = 0) -> Path:
     """Write ``out`` (full-int8 TFLite) and ``<out stem>_labels.txt``; returns ``out``."""

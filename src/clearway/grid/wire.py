@@ -176,9 +176,6 @@ class WireMessage:
         out[:r, :c] = self.occupancy[:r, :c]
         return out
 
-    def to_grid(self) -> ObstacleGrid:
-        return ObstacleGrid(self.occupancy)
-
 
 def _u32(value: int, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:

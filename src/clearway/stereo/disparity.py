@@ -121,13 +121,6 @@ class StereoMatcher:
         self.num_disparities = disparity_range(self.config, self.focal_px, self.baseline_m, self.doffs, ndisp)
         self._matchers: dict[tuple[int, float, int, int], Any] = {}
 
-    @classmethod
-    def from_calibration(cls, calib: StereoCalibration, config: StereoConfig | None = None) -> StereoMatcher:
-        if not calib.rectified:
-            raise CalibrationError("the matcher needs the calibration of the RECTIFIED pair "
-                                   "(use Rectifier(calib).rectified_calibration)")
-        return cls(calib.focal_px, calib.baseline_m, calib.doffs, config, calib.ndisp)
-
     def _matcher(self, channels: int, scale: float, width: int, height: int) -> Any:
         import cv2
 
