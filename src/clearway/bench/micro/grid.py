@@ -1,7 +1,9 @@
 """Micro-benchmarks of the grid (target: 20 boxes onto 6x8 + smoothing < 10 us median).
 
 Run: ``python -c "from clearway.bench.micro import grid as b; [print(r) for r in b.run()]"``.
-Two baselines, measured in the same call:
+The 10 us target is absolute, and at this size the time is numpy's per-call overhead, so the
+``grid.calibration`` row times one small numpy call on the same host (the project + smooth row
+says how many such calls it costs). Two baselines, measured in the same call:
 
 * a **plain per-cell loop** (:func:`loop_project`: cells x boxes, four comparisons, stop at the
   first overlapping box) with a per-cell Python majority vote (:class:`ReferenceSmoother`);
@@ -106,6 +108,12 @@ def _sweep(quick: bool) -> list[BenchRow]:
     return out
 
 
+def numpy_call_cost(runs: int):
+    """Time of one small numpy call on this host (an in-place add on a 6x8 uint8 grid), 50 per sample."""
+    a = np.zeros((6, 8), np.uint8)
+    return measure(lambda: np.add(a, a, out=a), runs=max(100, runs // 20), warmup=100, inner=50)
+
+
 def run(quick: bool = False) -> list[BenchRow]:
     runs = 2000 if quick else 20000
     gc = GridConfig()
@@ -132,11 +140,16 @@ def run(quick: bool = False) -> list[BenchRow]:
     bc = measure(broadcast, runs=runs // 4, warmup=50)
     ref = measure(old_reference, runs=max(50, runs // 100), warmup=5)
     st = measure(fast, runs=runs, warmup=500)
+    call = numpy_call_cost(runs)
     rows_out = [BenchRow("grid.project+smooth 20 boxes 6x8", st, baseline="plain per-cell loop + Python vote",
                          ratio=base.median / st.median, target_ms=TARGET_MS,
                          note=f"loop {base.median * 1e3:.1f} us; numpy broadcast + smoother {bc.median * 1e3:.1f} us "
                               f"({bc.median / st.median:.1f}x); the any()/min/max reference {ref.median * 1e3:.1f} us; "
-                              "seed 000 Table II desktop 0.11 + ~0.01 ms")]
+                              f"{st.median / call.median:.0f}x this host's smallest numpy call; "
+                              "seed 000 Table II desktop 0.11 + ~0.01 ms"),
+                BenchRow("grid.calibration one small numpy call", call,
+                         note="np.add(a, a, out=a) on a 6x8 uint8 grid: the host's per-call cost, the unit that "
+                              "the absolute 10 us target is made of")]
     rows_out += _sweep(quick)
     g = project_boxes(boxes, size, rows, cols, gc.min_overlap)
     rows_out.append(BenchRow("grid.smooth 6x8 N=5", measure(lambda: sm.update(g), runs=runs, warmup=500)))
