@@ -149,9 +149,10 @@ def _box_masks(b: np.ndarray, w: float, h: float, rows: int, cols: int) -> tuple
     return c, r
 
 
-def _all_proper(b: np.ndarray) -> bool:
-    """Every box finite with positive width and height (False for NaN / inf / inverted / zero-area)."""
-    bt = b.T  # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
+def _all_proper(b: np.ndarray, bt: np.ndarray | None = None) -> bool:
+    """Every box finite with positive width and height (False for NaN / inf / inverted / zero-area).
+    ``bt``: ``b.T`` as a contiguous copy, if the caller has one (contiguous rows compare 2x faster)."""
+    bt = b.T if bt is None else bt  # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
     return b"\x00" not in np.less(bt[:2], bt[2:]).tobytes() and b"\x00" not in np.isfinite(b).tobytes()
 
 
@@ -203,16 +204,17 @@ def project_boxes(xyxy: np.ndarray, image_size: tuple[float, float], rows: int, 
         raise InputError(f"min_overlap must be in [0, 1], got {min_overlap}")
     if len(b) == 0:
         return np.zeros((rows, cols), bool)
-    if not _all_proper(b):  # some box is NaN/inf/inverted (raises) or zero-area (dropped)
+    bt = b.T.copy()  # (4, N) contiguous rows x1, y1, x2, y2
+    if not _all_proper(b, bt):  # some box is NaN/inf/inverted (raises) or zero-area (dropped)
         b = _diagnose(b)
         if len(b) == 0:
             return np.zeros((rows, cols), bool)
+        bt = b.T.copy()
     if min_overlap:
         return coverage(b, (float(image_size[0]), float(image_size[1])), rows, cols) >= min_overlap
     if len(b) * rows * cols > MATMUL_MAX_WORK:
         return _bitmask_rows(b, _lookup(image_size, rows, cols), rows, cols)
     # _box_masks in one comparison per side: (2, k, N) = x / y overlaps of every column / row
-    bt = b.T
     both = (bt[0:2, None] < edges[4]) & (bt[2:4, None] > edges[5])
     return both[1, :rows] @ both[0, :cols].T  # contiguous rows x cols
 
