@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -71,6 +73,30 @@ def test_wrong_delegate_path(tmp_path):
     fake.write_bytes(b"\x7fELF not really")
     with pytest.raises(ModelError, match="cannot load delegate"):
         open_session(model, delegate=str(fake), delegate_options={"cache_file_path": str(tmp_path / "c")})
+
+
+def test_bad_delegate_libraries_fail_without_litert_finaliser_noise(tmp_path, monkeypatch):
+    """A file that is no loadable library, or a library that is no LiteRT delegate, is a ModelError naming
+    why, and no half-built LiteRT ``Delegate`` is left whose ``__del__`` raises ("Exception ignored")."""
+    import ctypes.util
+    import gc
+    import sys
+
+    model = shared_path("models", "fomo_face_detection.tflite")
+    unraisable = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    fake = tmp_path / "libfake_delegate.so"
+    fake.write_bytes(b"\x7fELF not really")
+    with pytest.raises(ModelError, match="cannot load delegate .*libfake_delegate.so: .*not a loadable library"):
+        open_session(model, delegate=str(fake))
+    libm = ctypes.util.find_library("m")
+    lib = next((p for p in (f"/lib/x86_64-linux-gnu/{libm}", f"/usr/lib/x86_64-linux-gnu/{libm}",
+                            f"/lib/aarch64-linux-gnu/{libm}", f"/usr/lib/{libm}") if libm and Path(p).is_file()), None)
+    if lib is not None:
+        with pytest.raises(ModelError, match="not a LiteRT external delegate .*tflite_plugin_create_delegate"):
+            open_session(model, delegate=lib)
+    gc.collect()
+    assert [str(u.exc_value) for u in unraisable] == []
 
 
 def test_bad_options():

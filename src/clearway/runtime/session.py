@@ -163,6 +163,27 @@ def _litert() -> tuple[Any, Any]:
     return Interpreter, load_delegate
 
 
+DELEGATE_SYMBOLS = ("tflite_plugin_create_delegate", "tflite_plugin_destroy_delegate")
+"""The entry points of a LiteRT external delegate (``external_delegate_interface.h``)."""
+
+
+def check_delegate_library(path: str) -> None:
+    """Raise :class:`ModelError` unless ``path`` loads as a shared library exporting :data:`DELEGATE_SYMBOLS`.
+
+    Checked before LiteRT's ``load_delegate``: its ``Delegate`` raises from ``__init__`` on such a file
+    and its ``__del__`` then raises again ("Exception ignored in Delegate.__del__") on top of the error.
+    """
+    import ctypes
+
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError as exc:
+        raise ModelError(f"cannot load delegate {path}: not a loadable library for this machine ({exc})") from None
+    missing = [name for name in DELEGATE_SYMBOLS if not hasattr(lib, name)]
+    if missing:
+        raise ModelError(f"cannot load delegate {path}: not a LiteRT external delegate (no {', '.join(missing)})")
+
+
 class TFLiteSession(Session):
     """LiteRT interpreter with optional external delegate (e.g. an NPU's ``libvx_delegate.so``)."""
 
@@ -177,6 +198,7 @@ class TFLiteSession(Session):
             if not os.path.isfile(delegate):
                 raise ModelError(f"delegate library not found: {delegate} (give the path of the delegate "
                                  "shared library, e.g. /usr/lib/libvx_delegate.so on an i.MX8M Plus)")
+            check_delegate_library(delegate)
             try:
                 delegates.append(load_delegate(delegate, dict(delegate_options or {})))
             except Exception as exc:
