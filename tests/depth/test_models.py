@@ -251,7 +251,7 @@ def test_tta_schedule_is_reproducible_and_starts_with_the_plain_input():
     assert all(0.9 <= p.scale <= 1.0 and 0.9 <= p.gain <= 1.1 and abs(p.bias) <= 0.05 for p in a)
 
 
-# --------------------------------------------------------------------------- fast paths (issue #22)
+# --------------------------------------------------------------------------- fast paths
 
 
 def _walk_frame():
