@@ -151,6 +151,25 @@ def _frame(stereo: bool, width: int) -> Frame:
     return Frame(resize_to_width(raw, width), right=right, raw_size=(raw.shape[1], raw.shape[0]))
 
 
+def test_every_proposal_key_and_warning_kind_has_a_writer_row():
+    # the run-time check below only sees keys its cases happen to write (no case fires the floor check)
+    keys = [f"proposals.{k.value}" for k in ProposalKey] + [f"warnings.{k.value}" for k in WarningKind]
+    missing = [k for k in keys if k not in T.FIELD_WRITERS]
+    assert not missing, f"no writer row for {missing}"
+
+
+def test_the_floor_check_writes_the_floor_proposal_as_the_table_says(monkeypatch):
+    # the mcu preset's floor check on a frame whose reference patch is not floor (strong vertical edges)
+    monkeypatch.setenv("CLEARWAY_MODEL_PATH", str(shared_path("models")))
+    config = load_config(preset="mcu", overrides={"pipeline": {"concurrent": False}})
+    image = np.zeros((360, 640, 3), np.uint8)
+    image[:, ::8] = 255  # vertical stripes everywhere: no third of the patch reads as floor
+    log, _ = _writers(config, Frame(image, index=1))
+    key = f"proposals.{ProposalKey.FLOOR.value}"
+    assert log.get(key) == ["reasoning"], log
+    assert T.FIELD_WRITERS[key].writers == ("reasoning",)
+
+
 CASES = [*PRESETS, "vehicle+depth+fusion", "desktop+covered"]
 
 

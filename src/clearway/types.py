@@ -741,6 +741,7 @@ FIELD_WRITERS: dict[str, Writers] = {
     "grid_raw": Writers(("grid",)),
     "grid": Writers(("grid", "pipeline"), "the pipeline: all-blocked on a blind or failed frame"),
     f"proposals.{ProposalKey.NEARFIELD.value}": Writers(("reasoning",)),
+    f"proposals.{ProposalKey.FLOOR.value}": Writers(("reasoning",)),
     f"proposals.{ProposalKey.FORWARD_PATH.value}": Writers(("fusion",)),
     f"proposals.{ProposalKey.GRID_DIRECTION.value}": Writers(("grid",)),
     "decision": Writers(("reasoning", "pipeline"), "the pipeline: fail-safe STOP"),
