@@ -2,7 +2,7 @@
 
 Defaults (measured against plain SGBM in docs/stereo.md): ``MODE_SGBM_3WAY`` on grey
 images, ``blockSize = 5``, ``P1 = 8*cn*5^2``, ``P2 = 32*cn*5^2`` (``cn`` = channels matched, 1 for
-grey), ``uniquenessRatio = 10``, speckle filter over regions smaller than 0.06 % of the image with
+grey), ``uniquenessRatio = 15``, speckle filter over regions smaller than 0.06 % of the image with
 a 2 px range, and a left-right consistency check (1 px). SGBM's own parabolic sub-pixel fit gives
 1/16 px disparities. The disparity range is :func:`disparity_range`: the calibration's ``ndisp``
 (Middlebury) or ``d_max = f*B/min_distance_m - doffs`` rounded up to 16. Output disparity is in
