@@ -782,8 +782,8 @@ class FrameResult:
                                            hand-over: the pipeline makes it all-blocked on a blind or
                                            failed frame
     proposals         one stage per key    sub-system decisions before the engine merges them, keyed
-                                           by :class:`ProposalKey`: ``nearfield`` reasoning,
-                                           ``forward_path`` fusion, ``grid_direction`` grid
+                                           by :class:`ProposalKey`: ``nearfield`` and ``floor``
+                                           reasoning, ``forward_path`` fusion, ``grid_direction`` grid
     decision          reasoning            the navigation decision; hand-over: the pipeline's
                                            fail-safe STOP (camera blocked, stage failed, stereo down)
     warnings          one stage per kind   hazard warnings, appended: ``ground_drop`` by
