@@ -48,14 +48,6 @@ def read_mcap(path, validate: bool = True):
 
 def rosbags_decoder(schemas):
     """A rosbags typestore with every schema of an MCAP file registered from its embedded ``ros2msg`` text."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    from clearway.bridges.cdr import typestore
 
-    from clearway.bridges.ros_schemas import split_msgdef
-
-    store = get_typestore(Stores.EMPTY)
-    types = {}
-    for schema in schemas:
-        for name, text in split_msgdef(schema.name, schema.data.decode()).items():
-            types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
+    return typestore((schema.name, schema.data.decode()) for schema in schemas)

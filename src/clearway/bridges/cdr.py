@@ -5,14 +5,14 @@ registered in a ``rosbags`` type store from its ``ros2msg`` text (so what is wri
 the schema in the file says), and a converter compiled once per type turns a message dict into the
 store's message objects (numeric arrays become numpy arrays, written in one copy). The bytes are
 identical to ``mcap-ros2-support``'s dynamic serialiser (``tests/bridges/test_golden.py``), at about
-a fifth of its CPU for a frame with a dozen detections. Decoding stays with ``mcap-ros2-support``,
+0.55x its CPU for a frame with a dozen detections (docs/robotics.md). Decoding stays with ``mcap-ros2-support``,
 the reader the MCAP tools use.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from functools import cache
 from typing import Any
 
@@ -26,17 +26,23 @@ _NUMPY = {"bool": np.bool_, "byte": np.uint8, "char": np.uint8, "uint8": np.uint
           "uint64": np.uint64, "int64": np.int64, "float32": np.float32, "float64": np.float64}
 
 
-@cache
-def _store(extra: str = "ros") -> Any:
-    """A ``rosbags`` type store holding every published type, from the schemas written to the file."""
+def typestore(schemas: Iterable[tuple[str, str]], extra: str = "ros") -> Any:
+    """A ``rosbags`` type store with every type of ``schemas`` = ``(pkg/msg/Type, ros2msg text as
+    written to an MCAP file)`` registered, nested ``MSG:`` sections included."""
     typesys = require("rosbags.typesys", extra, "ROS 2 (CDR) message encoding")
     store = typesys.get_typestore(typesys.Stores.EMPTY)
     types: dict[str, Any] = {}
-    for topic in TOPICS:
-        for name, text in split_msgdef(topic.datatype, msgdef(topic.datatype)).items():
-            types.update(typesys.get_types_from_msg(text, name))
+    for datatype, text in schemas:
+        for name, own in split_msgdef(datatype, text).items():
+            types.update(typesys.get_types_from_msg(own, name))
     store.register(types)
     return store
+
+
+@cache
+def _store(extra: str = "ros") -> Any:
+    """The type store of every published type, from the schemas written to the file."""
+    return typestore(((t.datatype, msgdef(t.datatype)) for t in TOPICS), extra)
 
 
 @cache
