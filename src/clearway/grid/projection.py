@@ -149,10 +149,10 @@ def _box_masks(b: np.ndarray, w: float, h: float, rows: int, cols: int) -> tuple
     return c, r
 
 
-def _all_proper(b: np.ndarray, bt: np.ndarray | None = None) -> bool:
+def _all_proper(b: np.ndarray, bt: np.ndarray) -> bool:
     """Every box finite with positive width and height (False for NaN / inf / inverted / zero-area).
-    ``bt``: ``b.T`` as a contiguous copy, if the caller has one (contiguous rows compare 2x faster)."""
-    bt = b.T if bt is None else bt  # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
+    ``bt``: ``b.T`` as a contiguous copy (contiguous rows compare 2x faster than the strided view)."""
+    # x1 < x2 and y1 < y2 (False for NaN), and every coordinate finite
     return b"\x00" not in np.less(bt[:2], bt[2:]).tobytes() and b"\x00" not in np.isfinite(b).tobytes()
 
 
