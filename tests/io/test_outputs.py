@@ -235,6 +235,32 @@ def test_annotate_colours_and_purity():
     assert ann.box_label(r.detections, 1) == "car 0.60"
 
 
+@pytest.mark.parametrize("xyxy", [(0, 0, 320, 300), (0, 2, 200, 150), (600, 0, 640, 200)])
+@pytest.mark.parametrize("inset", [False, True])
+def test_box_labels_at_the_top_edge_stay_readable_beside_the_fps(xyxy, inset):
+    """A box touching the top of the frame has no room for its label above it: the label goes inside
+    the box, clear of the FPS counter and of the depth inset (which used to be painted over it), and
+    within the frame's width."""
+    image = np.full((360, 640, 3), 128, np.uint8)
+    dets = Detections(np.array([xyxy], np.float32), np.array([0.9], np.float32), np.array([0]),
+                      {0: "person"})
+    depth = DepthMap(nearness=np.full((90, 160), 0.5, np.float32)) if inset else None
+    (tw, th), base = cv2.getTextSize(ann.box_label(dets, 0), cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)
+    (fw, fh), fbase = cv2.getTextSize("7.9 FPS", cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
+    out = ann.annotate(FrameResult(frame=Frame(image), detections=dets, depth=depth), fps=7.9)
+    if inset:  # the inset (192 x 108 at the top right) shows a mid colour; the label is not in it
+        iw, ih = int(640 * ann.INSET_FRACTION), round(90 * int(640 * ann.INSET_FRACTION) / 160)
+        assert not (out[:ih, 640 - iw:] == 0).all(axis=2).any()
+    black = (out == 0).all(axis=2).astype(np.uint8)  # the two text backgrounds: FPS counter and label
+    _, _, stats, _ = cv2.connectedComponentsWithStats(black, connectivity=8)
+    # (x, y, w, h) of each background; the small ones are the counters inside glyphs (o, 9, P)
+    boxes = sorted(tuple(int(v) for v in st[:4]) for st in stats[1:] if st[4] > 50)
+    fps_box = (4, 18 - fh - 3, fw + 5, fh + 3 + fbase + 1)
+    assert len(boxes) == 2 and fps_box in boxes, boxes  # two apart: nothing of the label under the FPS
+    x, y, w, h = next(b for b in boxes if b != fps_box)
+    assert w == tw + 5 and h == th + 3 + base + 1 and y >= 0 and x + w <= 640  # the whole label, in the frame
+
+
 def test_draw_grid_tints_occupied_cells():
     r = rich_result()
     out = ann.draw_grid(r.frame.image, r.grid)

@@ -7,7 +7,9 @@ amber = caution / mid, red = warning / near.
 * boxes: coloured by the object's collision warning level if it has one, else by its
   distance tier (``detections.data["tier"]``: ``"near"``/``"mid"``/``"far"`` or 2/1/0),
   labelled ``"<class> <conf> <distance m>"``, or with geometry ``"<class> <conf> Z<z>+-<sigma>m X<x>"``
-  (metres, ego frame) and ``PATH`` for objects in the ego corridor;
+  (metres, ego frame) and ``PATH`` for objects in the ego corridor; the label sits above the box, or
+  inside it under its top edge when the box touches the top of the frame, never under the FPS
+  counter or the inset and never past the right edge;
 * geometry (``extras["geometry"]``): the horizon as a cyan line, the metric ego corridor on the ground;
 * the obstacle grid: cell lines over the frame, occupied cells tinted red;
 * a depth (nearness, 1 = near) or disparity colour-map inset in the top-right corner;
@@ -48,15 +50,44 @@ def as_bgr(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
 
 
+Rect = tuple[int, int, int, int]
+"""``(x0, y0, x1, y1)`` in pixels, inclusive: the area a text with its background covers."""
+
+FPS_ORIGIN = (6, 18)
+INSET_FRACTION = 0.3
+"""Width of the depth / disparity inset as a fraction of the frame's."""
+
+
+def _text_rect(text: str, org: tuple[int, int], scale: float) -> Rect:
+    """Where :func:`_text` draws ``text`` at baseline origin ``org`` (its black background)."""
+    cv2 = _cv2()
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    x, y = org
+    return x - 2, y - h - 3, x + w + 2, y + base
+
+
 def _text(img: np.ndarray, text: str, org: tuple[int, int], colour: tuple[int, int, int], scale: float = 0.5,
           background: bool = True) -> None:
     cv2 = _cv2()
-    font, thick = cv2.FONT_HERSHEY_SIMPLEX, 1
-    (w, h), base = cv2.getTextSize(text, font, scale, thick)
-    x, y = org
     if background:
-        cv2.rectangle(img, (x - 2, y - h - 3), (x + w + 2, y + base), BLACK, -1)
-    cv2.putText(img, text, (x, y), font, scale, colour, thick, cv2.LINE_AA)
+        x0, y0, x1, y1 = _text_rect(text, org, scale)
+        cv2.rectangle(img, (x0, y0), (x1, y1), BLACK, -1)
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+
+
+def label_origin(xyxy: tuple[int, int, int, int], text: str, scale: float, frame_wh: tuple[int, int],
+                 avoid: tuple[Rect, ...] = ()) -> tuple[int, int]:
+    """Baseline origin (pixels) of a box's label: just above the box, or inside it under its top edge
+    when there is no room above (a box at the top of the frame); moved below any ``avoid`` rectangle
+    it would be hidden under (the FPS counter, the inset) and left of the frame's right edge."""
+    x1, y1 = xyxy[0], xyxy[1]
+    x0, top, right, bottom = _text_rect(text, (0, 0), scale)  # offsets from the origin
+    x = max(2, min(x1 + 2, frame_wh[0] - 1 - right))
+    y = y1 - 4 if y1 - 4 + top >= 0 else max(y1, 0) + 2 - top  # above the box, else inside it
+    for ax0, ay0, ax1, ay1 in avoid:
+        if x + x0 <= ax1 and ax0 <= x + right and y + top <= ay1 and ay0 <= y + bottom:
+            y = ay1 + 2 - top
+    return x, y
 
 
 def box_colours(detections: Detections, warnings: list[HazardWarning] = ()) -> list[tuple[int, int, int]]:
@@ -99,14 +130,17 @@ def draw_detections(image: np.ndarray, detections: Detections | None,
     return _detections_into(as_bgr(image), detections, warnings)
 
 
-def _detections_into(out: np.ndarray, detections: Detections | None, warnings: Any = ()) -> np.ndarray:
+def _detections_into(out: np.ndarray, detections: Detections | None, warnings: Any = (),
+                     avoid: tuple[Rect, ...] = ()) -> np.ndarray:
     cv2 = _cv2()
     if detections is None or not len(detections):
         return out
+    frame_wh = (out.shape[1], out.shape[0])
     for i, colour in enumerate(box_colours(detections, list(warnings))):
         x1, y1, x2, y2 = (round(float(v)) for v in detections.xyxy[i])
         cv2.rectangle(out, (x1, y1), (x2, y2), colour, 2)
-        _text(out, box_label(detections, i), (x1 + 2, max(15, y1 - 4)), colour, 0.45)  # keep it in the frame
+        label = box_label(detections, i)
+        _text(out, label, label_origin((x1, y1, x2, y2), label, 0.45, frame_wh, avoid), colour, 0.45)
     return out
 
 
@@ -188,25 +222,36 @@ def colour_map(values: np.ndarray, valid: np.ndarray | None = None, lo: float | 
 
 
 def draw_inset(image: np.ndarray, depth: DepthMap | None = None, disparity: Disparity | None = None,
-               mode: str = "auto", fraction: float = 0.3) -> np.ndarray:
+               mode: str = "auto", fraction: float = INSET_FRACTION) -> np.ndarray:
     """Put a depth (nearness) or disparity colour map, ``fraction`` of the width, in the top-right corner."""
     return _inset_into(as_bgr(image), depth, disparity, mode, fraction)
 
 
-def _inset_into(out: np.ndarray, depth: DepthMap | None, disparity: Disparity | None, mode: str = "auto",
-                fraction: float = 0.3) -> np.ndarray:
-    cv2 = _cv2()
-    if mode == "none":
-        return out
+def _inset_values(depth: DepthMap | None, disparity: Disparity | None, mode: str) -> tuple | None:
+    """``(values, valid, lo, hi)`` of the map the inset shows (``mode``: auto / depth / disparity / none)."""
     if mode in ("auto", "depth") and depth is not None:
-        values, valid, lo, hi = depth.nearness, None, 0.0, 1.0
-    elif mode in ("auto", "disparity") and disparity is not None:
-        values, valid, lo, hi = disparity.values, disparity.valid, None, None
-    else:
-        return out
-    h, w = out.shape[:2]
+        return depth.nearness, None, 0.0, 1.0
+    if mode in ("auto", "disparity") and disparity is not None:
+        return disparity.values, disparity.valid, None, None
+    return None
+
+
+def _inset_size(frame_hw: tuple[int, ...], map_hw: tuple[int, ...], fraction: float) -> tuple[int, int]:
+    """``(width, height)`` in pixels of the inset in the frame's top-right corner."""
+    h, w = frame_hw[:2]
     iw = max(8, int(w * fraction))
-    ih = min(h, max(8, round(values.shape[0] * iw / values.shape[1])))
+    return iw, min(h, max(8, round(map_hw[0] * iw / map_hw[1])))
+
+
+def _inset_into(out: np.ndarray, depth: DepthMap | None, disparity: Disparity | None, mode: str = "auto",
+                fraction: float = INSET_FRACTION) -> np.ndarray:
+    cv2 = _cv2()
+    shown = None if mode == "none" else _inset_values(depth, disparity, mode)
+    if shown is None:
+        return out
+    values, valid, lo, hi = shown
+    w = out.shape[1]
+    iw, ih = _inset_size(out.shape, values.shape, fraction)
     # shrink first (nearest: no mixing of valid and invalid pixels), then colour only the inset's pixels
     small = cv2.resize(values, (iw, ih), interpolation=cv2.INTER_NEAREST)
     if valid is not None:
@@ -228,9 +273,27 @@ def _decision_into(out: np.ndarray, decision: Any) -> np.ndarray:
     return out
 
 
+def _fps_text(fps: float | None) -> str | None:
+    return f"{fps:.1f} FPS" if fps is not None and math.isfinite(fps) else None
+
+
+def _overlays(frame_hw: tuple[int, ...], result: FrameResult, fps: float | None, inset: str) -> tuple[Rect, ...]:
+    """Where the overlays drawn after the boxes go (FPS counter, inset), for the labels to keep clear of."""
+    out: list[Rect] = []
+    fps_text = _fps_text(fps)
+    if fps_text is not None:
+        out.append(_text_rect(fps_text, FPS_ORIGIN, 0.5))
+    shown = None if inset == "none" else _inset_values(result.depth, result.disparity, inset)
+    if shown is not None:
+        iw, ih = _inset_size(frame_hw, shown[0].shape, INSET_FRACTION)
+        out.append((frame_hw[1] - iw, 0, frame_hw[1] - 1, ih - 1))
+    return tuple(out)
+
+
 def _fps_into(out: np.ndarray, fps: float | None) -> np.ndarray:
-    if fps is not None and math.isfinite(fps):
-        _text(out, f"{fps:.1f} FPS", (6, 18), WHITE, 0.5)
+    text = _fps_text(fps)
+    if text is not None:
+        _text(out, text, FPS_ORIGIN, WHITE, 0.5)
     return out
 
 
@@ -240,7 +303,8 @@ def annotate(result: FrameResult, fps: float | None = None,
     out = as_bgr(result.frame.image)  # the only copy; everything below draws into it
     _grid_into(out, result.grid)
     _geometry_into(out, result.extras.get("geometry"))
-    _detections_into(out, result.detections, result.warnings)
+    # labels clear of what is drawn over them afterwards
+    _detections_into(out, result.detections, result.warnings, _overlays(out.shape, result, fps, inset))
     _inset_into(out, result.depth, result.disparity, inset)
     _decision_into(out, result.decision)
     return _fps_into(out, fps)
